@@ -1,0 +1,124 @@
+"""``python -m sb3_ma2dbt.benchmarks.coordination``: MA2DBT vs independent heads on the coordination game.
+
+The coordination game (``envs/coordination.py``) chains climbing games over sub-actions within and across
+agents; its optimum is 1 per step. Rows: MA2DBT with DeLighT and vanilla blocks, and SB3 PPO with
+independent MultiDiscrete heads over the flattened team observation (the "independent-heads policy" of
+issue 2). Same budget, same envs, same evaluation (deterministic, 20 episodes on seeds 10_000…10_019,
+separate from the training seeds). Writes ``docs/results/coordination.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import pathlib
+import time
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+from stable_baselines3 import PPO
+from stable_baselines3.common.env_util import make_vec_env
+
+from sb3_ma2dbt import MA2DBT
+from sb3_ma2dbt.info import markdown
+
+EVAL_SEEDS = range(10_000, 10_020)
+
+
+def train(algo: str, env_kwargs: dict, budget: int, seed: int):
+    """Train one model on 4 DummyVecEnv copies.
+
+    :param algo: ``"ma2dbt-delight"``, ``"ma2dbt-vanilla"`` or ``"ppo"``
+    :param env_kwargs: kwargs of ``CoordinationGame-v0``
+    :param budget: team-steps
+    :param seed: training seed
+    :return: the model
+    """
+    venv = make_vec_env("CoordinationGame-v0", n_envs=4, seed=seed, env_kwargs=env_kwargs)
+    common = {"n_steps": 64, "batch_size": 64, "n_epochs": 10, "seed": seed, "device": "cpu"}
+    if algo == "ppo":
+        model = PPO("MlpPolicy", venv, ent_coef=0.01, learning_rate=5e-4, **common)
+    else:
+        model = MA2DBT("MlpPolicy", venv, policy_kwargs={"block": algo.split("-")[1], "d_model": 32}, **common)
+    return model.learn(budget)
+
+
+def evaluate(model, env_kwargs: dict) -> float:
+    """Mean reward per step of the deterministic policy over :data:`EVAL_SEEDS`."""
+    env = gym.make("CoordinationGame-v0", **env_kwargs)
+    per_step = []
+    for seed in EVAL_SEEDS:
+        obs, _ = env.reset(seed=seed)
+        total, steps, done = 0.0, 0, False
+        while not done:
+            obs, reward, terminated, truncated, _ = env.step(model.predict(obs, deterministic=True)[0])
+            total, steps, done = total + float(reward), steps + 1, terminated or truncated
+        per_step.append(total / steps)
+    return float(np.mean(per_step))
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Run every algorithm × seed, print the table and write the page.
+
+    :param argv: command-line arguments
+    """
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--budget", type=int, default=20_000)
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--n-agents", type=int, default=2)
+    parser.add_argument("--n-sub", type=int, default=2)
+    parser.add_argument("--out", default="docs/results/coordination.md")
+    args = parser.parse_args(argv)
+    th.set_num_threads(1)
+    env_kwargs = {"n_agents": args.n_agents, "n_sub": args.n_sub}
+    rows = []
+    for algo in ("ma2dbt-delight", "ma2dbt-vanilla", "ppo"):
+        scores, seconds = [], []
+        for seed in args.seeds:
+            start = time.perf_counter()
+            model = train(algo, env_kwargs, args.budget, seed)
+            seconds.append(time.perf_counter() - start)
+            scores.append(evaluate(model, env_kwargs))
+            print(f"{algo} seed {seed}: {scores[-1]:.3f} per step ({seconds[-1]:.0f} s)", flush=True)
+        rows.append((algo, scores, seconds))
+    lines = [
+        "| algorithm | reward per step (mean ± std) | per seed | optimum reached (≥ 0.99) | train s (mean) |",
+        "|---|---|---|---|---|",
+    ]
+    for algo, scores, seconds in rows:
+        per_seed = ", ".join(f"{s:.3f}" for s in scores)
+        hits = sum(s >= 0.99 for s in scores)
+        mean_std = f"{np.mean(scores):.3f} ± {np.std(scores):.3f}"
+        lines.append(f"| {algo} | {mean_std} | {per_seed} | {hits}/{len(scores)} | {np.mean(seconds):.0f} |")
+    table = "\n".join(lines)
+    print(table)
+    seeds = " ".join(map(str, args.seeds))
+    command = (
+        f"python -m sb3_ma2dbt.benchmarks.coordination --budget {args.budget} --seeds {seeds} "
+        f"--n-agents {args.n_agents} --n-sub {args.n_sub}"
+    )
+    page = f"""# Coordination game: MA2DBT vs independent heads
+
+Command: `{command}`
+
+`CoordinationGame-v0` with {args.n_agents} agents × {args.n_sub} sub-actions of 3 options (a chain of climbing games
+within and across agents; optimum 1.0 per step, the independent learners' safe equilibrium 5/11 ≈ 0.455).
+Budget {args.budget} team-steps per run on 4 DummyVecEnv copies, n_steps 64, batch 64, 10 epochs; training seeds
+{args.seeds}; evaluation: deterministic, 20 episodes on seeds 10000–10019. PPO is SB3's `PPO("MlpPolicy")`
+with independent MultiDiscrete heads over the flattened team observation (ent_coef 0.01, lr 5e-4).
+MA2DBT: d_model 32, 1 block, default hyperparameters otherwise.
+
+{table}
+
+## Machine
+
+{markdown()}
+"""
+    out = pathlib.Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(page)
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()

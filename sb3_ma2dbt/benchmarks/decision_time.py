@@ -1,0 +1,170 @@
+"""``python -m sb3_ma2dbt.benchmarks.decision_time``: latency of one joint decision.
+
+What a user waits for, ``policy.predict(obs)`` (sampling, numpy in and out), for 6 agents whose composite
+action has the escort UAV's sub-actions [5, 3, 3, 7, 4, 3] (36 tokens), observation width 64, one CPU
+thread. Rows: the DeLighT and vanilla actors (split view, 36 tokens) with and without the key/value cache
+(without: the decoder re-runs over the whole prefix for every token, the reference MAT's way), and the
+MAT view (vanilla, one token per agent over the 3780-way product). Median of the repeats, with min and
+max. A second table shows how the cached DeLighT decision grows with the number of agents.
+Goal (issue 2): ≤ 3 ms per joint decision at batch 1 with the cache; the cache ≥ 4× faster than re-decoding.
+"""
+
+from __future__ import annotations
+
+import argparse
+import pathlib
+import statistics
+import time
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.utils import FloatSchedule
+
+from sb3_ma2dbt.common.policies import TeamTransformerPolicy
+from sb3_ma2dbt.info import markdown
+
+NVEC = [5, 3, 3, 7, 4, 3]
+OBS_DIM = 64
+
+
+def build_policy(
+    n_agents: int, block: str, split_actions: bool, d_model: int = 64, n_blocks: int = 1
+) -> TeamTransformerPolicy:
+    """A fresh policy for ``n_agents`` escort-like agents.
+
+    :param n_agents: number of agents
+    :param block: ``"delight"`` or ``"vanilla"``
+    :param split_actions: split view (True) or MAT's product view (False)
+    :param d_model: width
+    :param n_blocks: blocks per stack
+    :return: the policy in eval mode
+    """
+    obs_space = spaces.Box(-1.0, 1.0, (n_agents, OBS_DIM), dtype=np.float32)
+    act_space = spaces.MultiDiscrete(NVEC * n_agents)
+    policy = TeamTransformerPolicy(
+        obs_space, act_space, FloatSchedule(1e-3), d_model=d_model, n_blocks=n_blocks, block=block, split_actions=split_actions
+    )
+    policy.set_training_mode(False)
+    return policy
+
+
+def time_decision(
+    policy: TeamTransformerPolicy, batch: int, use_cache: bool, repeats: int, calls: int
+) -> tuple[float, float, float]:
+    """Seconds per ``predict`` call: median, min and max over ``repeats`` timings of ``calls`` calls each.
+
+    :param policy: the policy
+    :param batch: observations per call
+    :param use_cache: decode with the key/value cache
+    :param repeats: timed repeats
+    :param calls: calls per repeat
+    :return: (median, min, max) seconds per call
+    """
+    rng = np.random.default_rng(0)
+    obs = rng.uniform(-1, 1, (batch, *policy.observation_space.shape)).astype(np.float32)
+
+    def call() -> None:
+        with th.no_grad():
+            policy.sample(th.as_tensor(obs), use_cache=use_cache)[0].numpy()
+
+    if use_cache:
+        for _ in range(3):
+            policy.predict(obs)  # warm-up (and the public path once)
+    for _ in range(3):
+        call()
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        for _ in range(calls):
+            call()
+        times.append((time.perf_counter() - start) / calls)
+    return statistics.median(times), min(times), max(times)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Run the benchmark, print the tables and write ``docs/results/decision_time.md``.
+
+    :param argv: command-line arguments
+    """
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--repeats", type=int, default=7)
+    parser.add_argument("--calls", type=int, default=10)
+    parser.add_argument("--out", default="docs/results/decision_time.md")
+    args = parser.parse_args(argv)
+    th.set_num_threads(1)
+    th.manual_seed(0)
+
+    rows = []
+    actors = [
+        ("DeLighT (split)", "delight", True),
+        ("vanilla (split)", "vanilla", True),
+        ("MAT view (vanilla, product)", "vanilla", False),
+    ]
+    for name, block, split in actors:
+        policy = build_policy(6, block, split)
+        for batch in (1, 16):
+            cached = time_decision(policy, batch, True, args.repeats, args.calls)
+            uncached = time_decision(policy, batch, False, args.repeats, max(1, args.calls // 3))
+            rows.append((name, policy.n_tokens, batch, cached, uncached))
+    scale = []
+    for n_agents in (2, 4, 6, 8, 12):
+        policy = build_policy(n_agents, "delight", True)
+        scale.append((n_agents, policy.n_tokens, time_decision(policy, 1, True, args.repeats, args.calls)))
+
+    def ms(t: tuple[float, float, float]) -> str:
+        return f"{t[0] * 1e3:.2f} ({t[1] * 1e3:.2f}–{t[2] * 1e3:.2f})"
+
+    lines = [
+        "| actor | tokens | batch | cached ms | re-decoding ms | speed-up |",
+        "|---|---|---|---|---|---|",
+    ]
+    for name, tokens, batch, cached, uncached in rows:
+        lines.append(f"| {name} | {tokens} | {batch} | {ms(cached)} | {ms(uncached)} | {uncached[0] / cached[0]:.1f}× |")
+    scale_lines = ["| agents | tokens | cached DeLighT ms, batch 1 | ms per token |", "|---|---|---|---|"]
+    for n_agents, tokens, t in scale:
+        scale_lines.append(f"| {n_agents} | {tokens} | {ms(t)} | {t[0] * 1e3 / tokens:.3f} |")
+    table, scale_table = "\n".join(lines), "\n".join(scale_lines)
+    print(table)
+    print()
+    print(scale_table)
+
+    delight_b1 = rows[0][3][0] * 1e3
+    speedup = rows[0][4][0] / rows[0][3][0]
+    verdict = (
+        f"DeLighT, batch 1, cached: {delight_b1:.2f} ms per joint decision (goal ≤ 3 ms: "
+        f"{'met' if delight_b1 <= 3 else f'missed by {delight_b1 - 3:.2f} ms'}); the cache is {speedup:.1f}× faster than "
+        f"re-decoding (goal ≥ 4×: {'met' if speedup >= 4 else 'missed'}). The paper reports 87 ms per decision for MA2DBT."
+    )
+    print()
+    print(verdict)
+    page = f"""# Decision time per joint decision
+
+Command: `python -m sb3_ma2dbt.benchmarks.decision_time --repeats {args.repeats} --calls {args.calls}`
+
+6 agents × sub-actions {NVEC} (36 tokens in the split view, 6 tokens over 3780 options in the MAT
+view), observation width {OBS_DIM}, d_model 64, 1 block per stack, sampling (not deterministic), one CPU thread
+(`torch.set_num_threads(1)`). Each cell: median milliseconds per call over {args.repeats} repeats of
+{args.calls} calls (re-decoding: {max(1, args.calls // 3)} calls), (min–max). Cached = key/value-cached
+incremental decoding; re-decoding = the decoder re-run over the whole prefix for every token.
+
+{table}
+
+{verdict}
+
+## How it grows with the team
+
+{scale_table}
+
+## Machine
+
+{markdown()}
+"""
+    out = pathlib.Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(page)
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()

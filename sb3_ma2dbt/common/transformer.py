@@ -1,0 +1,749 @@
+"""The encoder–decoder transformer core of MA2DBT: pre-norm blocks of either the vanilla or the DeLighT kind.
+
+The encoder runs bidirectional self-attention over the n agents of a team (no positional encoding here: agent
+embeddings are added by the caller, so the encoder is permutation-equivariant over agents). The decoder runs over the
+L = n·d sub-action tokens of one joint decision: causal self-attention, attention to the encoder's representations
+(queries from the token stream, keys/values from the encoder output) and a feed-forward layer per block. Both stacks
+are pre-norm and end with a LayerNorm. ``Decoder.forward`` is the teacher-forced pass used in training;
+``Decoder.init_cache`` + ``Decoder.step`` decode one token at a time for the rollout and give the same outputs.
+
+Block types (``TransformerConfig.block``):
+
+- ``"vanilla"``: multi-head attention at width d_m followed by a GELU MLP d_m → 4·d_m → d_m (tanh-approximate
+  GELU: the erf form costs ~4x as much at rollout sizes).
+- ``"delight"``: DeLighT (Mehta et al., "DeLighT: Deep and Light-weight Transformer", ICLR 2021), following the
+  authors' code (sacmehta/delight) where it differs from the paper, as ``shared/specs/algorithm.md`` asks:
+
+  * DExTra (paper Sec. 3.1, Fig. 2): an input Linear d_m → d_h = d_m/2 with LayerNorm and swish gives X; then N
+    group linear layers, each one batched matmul over its groups followed by a per-group LayerNorm and swish. Layers
+    1..⌈N/2⌉ expand linearly from d_h to w·d_m features, the remaining layers reduce linearly to d_o = d_m/2 (widths are
+    rounded to a multiple of the group counts of the layer and of the next layer; the last width is exactly d_o).
+  * Groups start at 2 and double per expansion layer up to g_max = 2^⌈log₂(d_m/32)⌉, mirrored in the reduction
+    layers: ``min(2^(k+1), g_max)`` with k = min(l, N−1−l). For d_m ≤ 32 the formula gives g_max ≤ 1, so g_max is
+    clamped to 1 and every layer has one group (plain linear layers); d_m = 64 gives g_max = 2.
+  * The per-group LayerNorm normalises each group's features with their own statistics and a per-feature affine
+    (exactly ``nn.GroupNorm(groups, width)`` applied to one token's features).
+  * Feature shuffle after every group layer but the last (whose output goes to a dense layer, where a shuffle would
+    only permute weights); the input mixer concatenates all of X to every group's input of layers 2..N; an output
+    Linear (d_o + d_h → d_o) takes the last layer's output concatenated with X.
+  * Single-head attention at width d_o whose q/k/v are projected from the DExTra output, output projected back to
+    d_m; the light FFN d_m → d_m/4 → d_m with swish (paper Sec. 3.2).
+  * Block-wise scaling over the B blocks of a stack (paper Sec. 3.3): block b has DExTra depth
+    ``floor(linspace(N_min, N_max, B))[b]`` and width multiplier ``linspace(w_m, w_m + N_max/N_min − 1, B)[b]``; a
+    stack of one block uses (N_min, w_m). The encoder and the decoder each use this schedule.
+  * Decoder blocks (our choice where the spec leaves it open): DExTra feeds only the causal self-attention; a
+    cross-attention between self-attention and FFN is single-head at width d_o too, with queries projected from the
+    normalised residual stream (d_m) and keys/values from the encoder output (d_m), output projected back to d_m.
+  * Pre-norm (LayerNorm before DExTra, cross-attention and FFN): the spec notes that the authors' LM code forces it
+    ("training is not stable without this") and that it is the safer choice for RL.
+
+Incremental decoding. At the sizes of a rollout (batch 1–16, one token, width 64) eager PyTorch is dominated by the
+per-op overhead, so every linear map not separated from the next by a nonlinearity is folded into one matrix, once
+per joint decision in ``Decoder.init_cache`` (the parameter-only part can be folded once per rollout with
+``Decoder.fold_weights`` and passed in), and ``Decoder.step`` (L times per decision) runs only the remaining ops:
+
+- self-attention: one matmul gives, per head, the scaled query, the key, and the value already multiplied by the
+  head's slice of the output projection (plus 1/n_head of its bias); key and projected value are written in place
+  into a preallocated buffer (B, n_head, max_len, hs + d_m), scores against the whole buffer with a precomputed
+  additive causal mask row (-inf beyond position t; unwritten slots are zeros), and one ``baddbmm`` computes
+  residual + Σ_heads softmax·(projected values);
+- cross-attention: the keys of the encoder output are folded into the query projection (scores = x̂·A + c with
+  A = W_q^T K^T/√hs per batch element) and its values into the output projection, so it costs two ``baddbmm``;
+- DeLighT: group linear layers become block-diagonal dense matrices whose rows absorb the previous feature shuffle,
+  the input-mixer terms of every layer are one matmul of X, and DExTra's output Linear is folded into the fused
+  q/k/v projection.
+
+These are exact algebraic rewrites (equal up to float rounding; the tests check 1e-5). ``step`` skips dropout, so it
+equals ``forward`` in eval mode or with dropout 0.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+BLOCK_TYPES = ("delight", "vanilla")
+
+
+@dataclass
+class TransformerConfig:
+    """Sizes of the encoder and the decoder (each has ``n_blocks`` blocks of the same type)."""
+
+    d_model: int = 64  # residual width d_m
+    n_head: int = 1  # heads of the vanilla block; DeLighT uses single-head attention at width d_o = d_m/2
+    n_blocks: int = 1  # blocks in the encoder and in the decoder each
+    block: str = "delight"  # "delight" | "vanilla"
+    dropout: float = 0.0  # attention, residual and FFN dropout (forward only; step never drops)
+    delight_n_min: int = 4  # DExTra depth of the first block (N_min)
+    delight_n_max: int = 8  # DExTra depth of the last block (N_max)
+    delight_width_mult: float = 2.0  # w_m: DExTra of the first block expands to w_m·d_m features
+    max_len: int = 64  # default decoder cache length (tokens) of init_cache; forward accepts any length
+    mlp_ratio: int = 4  # vanilla MLP hidden width = mlp_ratio·d_m
+    delight_ffn_reduction: int = 4  # DeLighT light FFN hidden width = d_m / delight_ffn_reduction
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self) -> None:
+        """Raise ``ValueError`` if the configuration cannot build blocks."""
+        if self.block not in BLOCK_TYPES:
+            raise ValueError(f"Unknown transformer block {self.block!r}: expected one of {BLOCK_TYPES}")
+        if self.d_model <= 0 or self.n_blocks <= 0 or self.max_len <= 0:
+            raise ValueError(f"d_model, n_blocks and max_len must be positive, got {self}")
+        if self.block == "vanilla" and (self.n_head <= 0 or self.d_model % self.n_head):
+            raise ValueError(f"d_model={self.d_model} must be a positive multiple of n_head={self.n_head}")
+        if self.block == "delight":
+            if self.d_model % 2 or self.d_model % self.delight_ffn_reduction:
+                raise ValueError(f"DeLighT needs d_model={self.d_model} divisible by 2 and by {self.delight_ffn_reduction}")
+            if not 2 <= self.delight_n_min <= self.delight_n_max:
+                raise ValueError(
+                    f"DeLighT needs 2 <= delight_n_min <= delight_n_max, got {self.delight_n_min}, {self.delight_n_max}"
+                )
+            if self.delight_width_mult <= 0:
+                raise ValueError(f"delight_width_mult must be positive, got {self.delight_width_mult}")
+
+
+# ----------------------------------------------------------------------------------------------------------------------
+# DeLighT structure
+
+
+def delight_block_scaling(config: TransformerConfig) -> list[tuple[int, float]]:
+    """DExTra (depth, width multiplier) of each block of a stack: block-wise scaling (Mehta et al. 2021, Sec. 3.3).
+
+    :param config: the stack's configuration
+    :return: ``[(floor(linspace(N_min, N_max, B))[b], linspace(w_m, w_m + N_max/N_min − 1, B)[b]) for b < B]``
+    """
+    n_min, n_max, w_m, n_blocks = config.delight_n_min, config.delight_n_max, config.delight_width_mult, config.n_blocks
+    if n_blocks == 1:
+        return [(n_min, w_m)]
+    w_last = w_m + n_max / n_min - 1
+    return [
+        ((n_min * (n_blocks - 1) + (n_max - n_min) * b) // (n_blocks - 1), w_m + (w_last - w_m) * b / (n_blocks - 1))
+        for b in range(n_blocks)
+    ]
+
+
+@dataclass(frozen=True)
+class DExTraLayout:
+    """Sizes of one DExTra unit."""
+
+    d_model: int  # d_m: input width
+    d_hidden: int  # d_h = d_m/2: width of the input projection X, mixed into every group of layers 2..N
+    d_out: int  # d_o = d_m/2: output width
+    groups: tuple[int, ...]  # groups of each group linear layer
+    widths: tuple[int, ...]  # output features of each group linear layer (the last is d_o)
+
+    @property
+    def depth(self) -> int:
+        """Number of group linear layers N."""
+        return len(self.groups)
+
+
+def delight_max_groups(d_model: int) -> int:
+    """g_max = 2^⌈log₂(d_m/32)⌉, clamped to at least 1 (d_m ≤ 32 gives one group).
+
+    :param d_model: residual width d_m
+    :return: the largest group count of a DExTra layer
+    """
+    g_max = 1
+    while 32 * g_max < d_model:
+        g_max *= 2
+    return g_max
+
+
+def dextra_layout(d_model: int, depth: int, width_mult: float) -> DExTraLayout:
+    """Group counts and widths of a DExTra unit of ``depth`` group linear layers.
+
+    :param d_model: residual width d_m (even)
+    :param depth: number of group linear layers N (≥ 2)
+    :param width_mult: w: the widest layer has about w·d_m features
+    :return: the layout
+    """
+    if depth < 2 or d_model % 2:
+        raise ValueError(f"DExTra needs depth >= 2 and an even d_model, got depth={depth}, d_model={d_model}")
+    d_hidden = d_out = d_model // 2
+    g_max = delight_max_groups(d_model)
+    groups = tuple(min(2 ** (min(i, depth - 1 - i) + 1), g_max) for i in range(depth))
+    n_expand = math.ceil(depth / 2)
+    n_reduce = depth - n_expand
+    w_max = width_mult * d_model
+    widths = []
+    for i in range(depth):
+        if i == depth - 1:
+            widths.append(d_out)
+            continue
+        if i < n_expand:
+            target = d_hidden + (w_max - d_hidden) * (i + 1) / n_expand
+        else:
+            target = w_max + (d_out - w_max) * (i + 1 - n_expand) / n_reduce
+        multiple = math.lcm(groups[i], groups[i + 1])
+        widths.append(max(multiple, math.floor(target / multiple + 0.5) * multiple))
+    if d_hidden % groups[0] or d_out % groups[-1]:
+        raise ValueError(f"d_model={d_model} gives d_m/2={d_hidden}, not divisible by the DExTra group counts {groups}")
+    return DExTraLayout(d_model, d_hidden, d_out, groups, tuple(widths))
+
+
+def _shuffle_index(n_groups: int, group_width: int, device: torch.device) -> Tensor:
+    """Position after the feature shuffle of each feature f = k·c + j (group k, feature j): j·g + k."""
+    return torch.arange(n_groups * group_width, device=device).view(group_width, n_groups).t().reshape(-1)
+
+
+class GroupLinear(nn.Module):
+    """``n_groups`` independent linear maps, one per feature group, computed as one batched matmul."""
+
+    def __init__(self, n_groups: int, in_group: int, out_group: int) -> None:
+        """
+        :param n_groups: number of groups g
+        :param in_group: input features per group
+        :param out_group: output features per group
+        """
+        super().__init__()
+        self.n_groups, self.in_group, self.out_group = n_groups, in_group, out_group
+        bound = in_group**-0.5  # nn.Linear's default init, per group
+        self.weight = nn.Parameter(torch.empty(n_groups, in_group, out_group).uniform_(-bound, bound))
+        self.bias = nn.Parameter(torch.empty(n_groups, out_group).uniform_(-bound, bound))
+
+    def forward(self, x: Tensor) -> Tensor:
+        """:param x: (M, g, in_group) grouped features
+        :return: (M, g, out_group)
+        """
+        return torch.einsum("mgi,gio->mgo", x, self.weight) + self.bias
+
+
+@dataclass
+class _DExTraStepWeights:
+    """DExTra followed by a linear head, folded for one-token steps (see the module docstring)."""
+
+    in_weight: Tensor  # (d_m, d_h): input Linear, transposed for addmm
+    z_weight: Tensor  # (d_h, Σ): X → [layer-1 pre-activation, mixer term of layers 2..N, X term of out_proj∘head]
+    z_bias: Tensor  # (Σ,)
+    split_sizes: list[int]  # [w_1, ..., w_N, head width]
+    layer_weights: list[Tensor]  # (w_{l-1}, w_l) for layers 2..N: block-diagonal, rows permuted by the shuffle
+    out_weight: Tensor  # (d_o, head width): last layer → out_proj∘head
+
+
+class DExTra(nn.Module):
+    """DeLighT transformation: deep, expand-reduce group linear layers with input mixing (Mehta et al. 2021, Sec. 3.1)."""
+
+    def __init__(self, layout: DExTraLayout) -> None:
+        """:param layout: group counts and widths, see :func:`dextra_layout`"""
+        super().__init__()
+        self.layout = layout
+        d_m, d_h, d_o = layout.d_model, layout.d_hidden, layout.d_out
+        self.in_proj = nn.Linear(d_m, d_h)
+        self.in_norm = nn.LayerNorm(d_h)
+        self.layers = nn.ModuleList()
+        self.norms = nn.ModuleList()
+        prev = d_h
+        for i, (g, w) in enumerate(zip(layout.groups, layout.widths, strict=True)):
+            in_group = prev // g + (d_h if i > 0 else 0)  # input mixer: all of X joins every group after layer 1
+            self.layers.append(GroupLinear(g, in_group, w // g))
+            self.norms.append(nn.GroupNorm(g, w))  # LayerNorm per group
+            prev = w
+        self.out_proj = nn.Linear(d_o + d_h, d_o)
+
+    def forward(self, x: Tensor) -> Tensor:
+        """:param x: (..., d_m)
+        :return: (..., d_o)
+        """
+        lead = x.shape[:-1]
+        z = F.silu(self.in_norm(self.in_proj(x.reshape(-1, x.shape[-1]))))  # (M, d_h)
+        m = z.shape[0]
+        h = z
+        last = len(self.layers) - 1
+        for i, (layer, norm) in enumerate(zip(self.layers, self.norms, strict=True)):
+            g = layer.n_groups
+            h = h.view(m, g, -1)  # (M, g, w_{i-1}/g)
+            if i > 0:
+                h = torch.cat([h, z.unsqueeze(1).expand(m, g, z.shape[1])], dim=2)  # (M, g, w_{i-1}/g + d_h)
+            h = F.silu(norm(layer(h).reshape(m, -1)))  # (M, w_i), group-major
+            if i < last:
+                h = h.view(m, g, -1).transpose(1, 2).reshape(m, -1)  # feature shuffle: feature j of group k → j·g + k
+        return self.out_proj(torch.cat([h, z], dim=1)).view(*lead, -1)  # (..., d_o)
+
+    def step_weights(self, head_weight: Tensor, head_bias: Tensor) -> _DExTraStepWeights:
+        """Fold this unit and a following linear head into the matrices :meth:`step` uses.
+
+        :param head_weight: (F, d_o) weight of the linear map applied to the DExTra output
+        :param head_bias: (F,) its bias
+        :return: the folded weights
+        """
+        d_h, d_o = self.layout.d_hidden, self.layout.d_out
+        z_cols, z_biases, layer_weights = [], [], []
+        for i, layer in enumerate(self.layers):
+            if i == 0:
+                z_cols.append(torch.block_diag(*layer.weight))  # (d_h, w_1)
+            else:
+                prev = self.layers[i - 1]
+                w_prev, w_mix = layer.weight.split([layer.in_group - d_h, d_h], dim=1)  # (g, ·, out_group) each
+                shuffle = _shuffle_index(prev.n_groups, prev.out_group, w_prev.device)
+                layer_weights.append(torch.block_diag(*w_prev)[shuffle])  # (w_{i-1}, w_i)
+                z_cols.append(w_mix.transpose(0, 1).reshape(d_h, -1))  # (d_h, w_i)
+            z_biases.append(layer.bias.reshape(-1))
+        w_last, w_z = self.out_proj.weight.split([d_o, d_h], dim=1)  # (d_o, d_o), (d_o, d_h)
+        z_cols.append(w_z.t() @ head_weight.t())  # (d_h, F)
+        z_biases.append(head_weight @ self.out_proj.bias + head_bias)
+        return _DExTraStepWeights(
+            in_weight=self.in_proj.weight.t(),
+            z_weight=torch.cat(z_cols, dim=1),
+            z_bias=torch.cat(z_biases),
+            split_sizes=[*self.layout.widths, head_weight.shape[0]],
+            layer_weights=layer_weights,
+            out_weight=w_last.t() @ head_weight.t(),
+        )
+
+    def step(self, x: Tensor, sw: _DExTraStepWeights) -> Tensor:
+        """head(DExTra(x)) with the folded weights: equal to ``F.linear(self(x), head_weight, head_bias)``.
+
+        :param x: (M, d_m)
+        :param sw: weights from :meth:`step_weights`
+        :return: (M, F)
+        """
+        n = self.in_norm
+        z = torch.addmm(self.in_proj.bias, x, sw.in_weight)  # (M, d_h)
+        z = F.silu(F.layer_norm(z, n.normalized_shape, n.weight, n.bias, n.eps))
+        parts = torch.addmm(sw.z_bias, z, sw.z_weight).split(sw.split_sizes, dim=1)
+        h = parts[0]  # (M, w_1)
+        for i, norm in enumerate(self.norms):
+            if i > 0:
+                h = torch.addmm(parts[i], h, sw.layer_weights[i - 1])  # (M, w_i)
+            h = F.silu(F.group_norm(h, norm.num_groups, norm.weight, norm.bias, norm.eps))
+        return torch.addmm(parts[-1], h, sw.out_weight)  # (M, F)
+
+
+# ----------------------------------------------------------------------------------------------------------------------
+# Attention and feed-forward
+
+
+@dataclass
+class _SelfAttentionCache:
+    """Keys and output-projected values of the tokens decoded so far, for one block."""
+
+    kv: Tensor  # (B, nh, max_len, hs + d_out): per slot the key and the value times the head's output projection
+    keys_t: Tensor  # (B*nh, hs, max_len) view of kv
+    values: Tensor  # (B, nh*max_len, d_out) view of kv
+
+
+@dataclass
+class _CrossAttentionCache:
+    """Encoder output folded into the cross-attention's projections, for one block."""
+
+    scores_weight: Tensor  # (B, d_q, nh*n): W_q^T K^T / sqrt(hs) per head
+    scores_bias: Tensor  # (B, 1, nh*n): b_q K^T / sqrt(hs)
+    values: Tensor  # (B, nh*n, d_out): V W_o^T per head + b_o / nh
+
+
+class SelfAttention(nn.Module):
+    """Multi-head self-attention, causal (decoder) or bidirectional (encoder)."""
+
+    def __init__(self, d_in: int, d_attn: int, d_out: int, n_head: int, causal: bool, dropout: float) -> None:
+        """
+        :param d_in: width of the q/k/v inputs
+        :param d_attn: attention width (n_head · head size)
+        :param d_out: width of the output projection (the residual width)
+        :param n_head: number of heads
+        :param causal: token t attends only to tokens <= t
+        :param dropout: attention-probability and output dropout
+        """
+        super().__init__()
+        self.d_in, self.d_attn, self.d_out, self.n_head = d_in, d_attn, d_out, n_head
+        self.causal, self.dropout = causal, dropout
+        self.c_attn = nn.Linear(d_in, 3 * d_attn)  # fused q, k, v
+        self.c_proj = nn.Linear(d_attn, d_out)
+        self.resid_dropout = nn.Dropout(dropout)
+
+    def forward(self, x: Tensor) -> Tensor:
+        """:param x: (B, T, d_in)
+        :return: (B, T, d_out)
+        """
+        b, t, _ = x.shape
+        nh, hs = self.n_head, self.d_attn // self.n_head
+        q, k, v = self.c_attn(x).split(self.d_attn, dim=2)
+        q, k, v = (u.view(b, t, nh, hs).transpose(1, 2) for u in (q, k, v))  # (B, nh, T, hs)
+        y = F.scaled_dot_product_attention(q, k, v, dropout_p=self.dropout if self.training else 0.0, is_causal=self.causal)
+        y = y.transpose(1, 2).reshape(b, t, self.d_attn)  # (B, T, d_attn)
+        return self.resid_dropout(self.c_proj(y))
+
+    def step_projection(self) -> tuple[Tensor, Tensor]:
+        """One linear map from the input to, per head, [q·hs^-1/2, k, v W_o,h^T + b_o/nh].
+
+        :return: weight (nh·(2·hs + d_out), d_in) and bias (nh·(2·hs + d_out),)
+        """
+        nh, hs, d_in, d_out = self.n_head, self.d_attn // self.n_head, self.d_in, self.d_out
+        w_q, w_k, w_v = self.c_attn.weight.split(self.d_attn)  # (d_attn, d_in) each
+        b_q, b_k, b_v = self.c_attn.bias.split(self.d_attn)
+        w_o = self.c_proj.weight.view(d_out, nh, hs).transpose(0, 1)  # (nh, d_out, hs)
+        w_vo = torch.bmm(w_o, w_v.view(nh, hs, d_in))  # (nh, d_out, d_in)
+        b_vo = torch.bmm(w_o, b_v.view(nh, hs, 1)).squeeze(2) + self.c_proj.bias / nh  # (nh, d_out)
+        scale = hs**-0.5
+        weight = torch.cat([w_q.view(nh, hs, d_in) * scale, w_k.view(nh, hs, d_in), w_vo], dim=1)  # (nh, 2hs + d_out, d_in)
+        bias = torch.cat([b_q.view(nh, hs) * scale, b_k.view(nh, hs), b_vo], dim=1)
+        return weight.reshape(-1, d_in), bias.reshape(-1)
+
+    def init_step(self, batch_size: int, max_len: int, like: Tensor) -> _SelfAttentionCache:
+        """Allocate the key/value buffer of incremental decoding.
+
+        :param batch_size: B
+        :param max_len: tokens the buffer holds
+        :param like: tensor whose dtype and device the buffer takes
+        :return: the empty cache
+        """
+        nh, hs = self.n_head, self.d_attn // self.n_head
+        kv = like.new_zeros(batch_size, nh, max_len, hs + self.d_out)
+        keys_t = kv[..., :hs].view(batch_size * nh, max_len, hs).transpose(1, 2)
+        values = kv[..., hs:].view(batch_size, nh * max_len, self.d_out)
+        return _SelfAttentionCache(kv, keys_t, values)
+
+    def step(self, x: Tensor, qkv: Tensor, cache: _SelfAttentionCache, t: int, mask_row: Tensor) -> Tensor:
+        """Attend from token t to tokens <= t and add the result to the residual stream.
+
+        :param x: (B, 1, d_out) residual stream of token t
+        :param qkv: (B, nh·(2·hs + d_out)) token t's input mapped by :meth:`step_projection`
+        :param cache: buffer holding tokens < t; token t's key and value are written into slot t
+        :param t: position of the token
+        :param mask_row: (max_len,) additive mask, 0 up to t and -inf after
+        :return: (B, 1, d_out) x + attention output
+        """
+        b, nh, hs = x.shape[0], self.n_head, self.d_attn // self.n_head
+        cache.kv.select(2, t).copy_(qkv.view(b, nh, -1)[:, :, hs:])  # key and projected value into slot t
+        q = qkv.view(b * nh, 1, -1)[:, :, :hs]  # (B*nh, 1, hs)
+        att = torch.baddbmm(mask_row, q, cache.keys_t).softmax(dim=-1)  # (B*nh, 1, max_len)
+        return torch.baddbmm(x, att.view(b, 1, -1), cache.values)  # (B, 1, d_out): sums the heads too
+
+
+class CrossAttention(nn.Module):
+    """Multi-head attention from the token stream (queries) to the encoder output (keys and values)."""
+
+    def __init__(self, d_q: int, d_kv: int, d_attn: int, d_out: int, n_head: int, dropout: float) -> None:
+        """
+        :param d_q: width of the query input (the residual stream)
+        :param d_kv: width of the encoder output
+        :param d_attn: attention width (n_head · head size)
+        :param d_out: width of the output projection
+        :param n_head: number of heads
+        :param dropout: attention-probability and output dropout
+        """
+        super().__init__()
+        self.d_q, self.d_attn, self.d_out, self.n_head, self.dropout = d_q, d_attn, d_out, n_head, dropout
+        self.q_proj = nn.Linear(d_q, d_attn)
+        self.kv_proj = nn.Linear(d_kv, 2 * d_attn)
+        self.c_proj = nn.Linear(d_attn, d_out)
+        self.resid_dropout = nn.Dropout(dropout)
+
+    def forward(self, x: Tensor, memory: Tensor) -> Tensor:
+        """:param x: (B, T, d_q)
+        :param memory: (B, n, d_kv)
+        :return: (B, T, d_out)
+        """
+        b, t, _ = x.shape
+        nh, hs = self.n_head, self.d_attn // self.n_head
+        q = self.q_proj(x).view(b, t, nh, hs).transpose(1, 2)  # (B, nh, T, hs)
+        k, v = self.kv_proj(memory).split(self.d_attn, dim=2)
+        k, v = (u.view(b, -1, nh, hs).transpose(1, 2) for u in (k, v))  # (B, nh, n, hs)
+        y = F.scaled_dot_product_attention(q, k, v, dropout_p=self.dropout if self.training else 0.0)
+        y = y.transpose(1, 2).reshape(b, t, self.d_attn)  # (B, T, d_attn)
+        return self.resid_dropout(self.c_proj(y))
+
+    def init_step(self, memory: Tensor) -> _CrossAttentionCache:
+        """Fold the encoder output into the query and output projections.
+
+        :param memory: (B, n, d_kv)
+        :return: the folded tensors
+        """
+        b, n, _ = memory.shape
+        nh, hs = self.n_head, self.d_attn // self.n_head
+        k, v = self.kv_proj(memory).split(self.d_attn, dim=2)
+        k, v = k.reshape(b, n, nh, hs), v.reshape(b, n, nh, hs)
+        scale = hs**-0.5
+        w_q = self.q_proj.weight.view(nh, hs, self.d_q) * scale
+        b_q = self.q_proj.bias.view(nh, hs) * scale
+        w_o = self.c_proj.weight.view(self.d_out, nh, hs)
+        return _CrossAttentionCache(
+            scores_weight=torch.einsum("hsq,bjhs->bqhj", w_q, k).reshape(b, self.d_q, nh * n),
+            scores_bias=torch.einsum("hs,bjhs->bhj", b_q, k).reshape(b, 1, nh * n),
+            values=torch.einsum("bjhs,ohs->bhjo", v, w_o).reshape(b, nh * n, self.d_out) + self.c_proj.bias / nh,
+        )
+
+    def step(self, x: Tensor, xq: Tensor, cache: _CrossAttentionCache) -> Tensor:
+        """:param x: (B, 1, d_out) residual stream
+        :param xq: (B, 1, d_q) normalised query input
+        :param cache: from :meth:`init_step`
+        :return: (B, 1, d_out) x + attention output
+        """
+        att = torch.baddbmm(cache.scores_bias, xq, cache.scores_weight)  # (B, 1, nh*n)
+        if self.n_head == 1:
+            att = att.softmax(dim=-1)
+        else:
+            b = x.shape[0]
+            att = att.view(b, self.n_head, -1).softmax(dim=-1).view(b, 1, -1)  # softmax per head
+        return torch.baddbmm(x, att, cache.values)  # (B, 1, d_out)
+
+
+class MLP(nn.Module):
+    """Position-wise feed-forward layer d → d_hidden → d."""
+
+    def __init__(self, d_model: int, d_hidden: int, activation: Callable[[Tensor], Tensor], dropout: float) -> None:
+        """
+        :param d_model: input and output width
+        :param d_hidden: hidden width
+        :param activation: elementwise nonlinearity (``gelu_tanh``, ``F.silu``)
+        :param dropout: output dropout
+        """
+        super().__init__()
+        self.c_fc = nn.Linear(d_model, d_hidden)
+        self.c_proj = nn.Linear(d_hidden, d_model)
+        self.act = activation
+        self.dropout = nn.Dropout(dropout)
+
+    def forward(self, x: Tensor) -> Tensor:
+        """:param x: (..., d_model)
+        :return: (..., d_model)
+        """
+        return self.dropout(self.c_proj(self.act(self.c_fc(x))))
+
+    def step(self, x: Tensor, fc_weight: Tensor, proj_weight: Tensor) -> Tensor:
+        """Forward without dropout, with pre-transposed weights (saves the transposes of ``F.linear``).
+
+        :param x: (M, d_model)
+        :param fc_weight: ``c_fc.weight.t()``
+        :param proj_weight: ``c_proj.weight.t()``
+        :return: (M, d_model)
+        """
+        return torch.addmm(self.c_proj.bias, self.act(torch.addmm(self.c_fc.bias, x, fc_weight)), proj_weight)
+
+
+def gelu_tanh(x: Tensor) -> Tensor:
+    """GELU, tanh approximation (GPT-2's; several times faster than the erf form on one CPU thread).
+
+    :param x: any tensor
+    :return: elementwise GELU of x
+    """
+    return F.gelu(x, approximate="tanh")
+
+
+def _layer_norm(ln: nn.LayerNorm, x: Tensor) -> Tensor:
+    return F.layer_norm(x, ln.normalized_shape, ln.weight, ln.bias, ln.eps)
+
+
+# ----------------------------------------------------------------------------------------------------------------------
+# Blocks and stacks
+
+
+@dataclass
+class _FoldedBlock:
+    """Parameter-only folded matrices of one decoder block."""
+
+    qkv_weight: Tensor | None  # vanilla: fused q/k/v projection (d_m, F), transposed for addmm; None for DeLighT
+    qkv_bias: Tensor | None  # (F,)
+    dextra: _DExTraStepWeights | None  # DeLighT: DExTra folded with the q/k/v projection
+    mlp_fc_weight: Tensor  # (d_m, d_hidden): c_fc.weight.t()
+    mlp_proj_weight: Tensor  # (d_hidden, d_m): c_proj.weight.t()
+
+
+@dataclass
+class _BlockCache:
+    """Everything one decoder block needs for one-token steps."""
+
+    weights: _FoldedBlock
+    self_attn: _SelfAttentionCache
+    cross_attn: _CrossAttentionCache
+
+
+class Block(nn.Module):
+    """Pre-norm transformer block: self-attention, cross-attention (decoder only), feed-forward.
+
+    DeLighT blocks feed the self-attention from a DExTra unit, attend with one head at width d_m/2 and use the light
+    FFN d_m → d_m/4 → d_m; vanilla blocks attend with ``n_head`` heads at width d_m and use a 4x GELU MLP.
+    """
+
+    def __init__(self, config: TransformerConfig, index: int, causal: bool, cross: bool) -> None:
+        """
+        :param config: stack configuration
+        :param index: position of the block in its stack (sets the DeLighT depth and width)
+        :param causal: causal self-attention (decoder)
+        :param cross: attention to the encoder output (decoder)
+        """
+        super().__init__()
+        config.validate()
+        d = config.d_model
+        self.dextra: DExTra | None = None
+        if config.block == "delight":
+            depth, width_mult = delight_block_scaling(config)[index]
+            self.dextra = DExTra(dextra_layout(d, depth, width_mult))
+            d_attn, n_head, d_in = d // 2, 1, self.dextra.layout.d_out
+            ffn = MLP(d, d // config.delight_ffn_reduction, F.silu, config.dropout)
+        else:
+            d_attn, n_head, d_in = d, config.n_head, d
+            ffn = MLP(d, config.mlp_ratio * d, gelu_tanh, config.dropout)
+        self.ln_1 = nn.LayerNorm(d)
+        self.attn = SelfAttention(d_in, d_attn, d, n_head, causal, config.dropout)
+        self.ln_2 = nn.LayerNorm(d) if cross else None
+        self.cross_attn = CrossAttention(d, d, d_attn, d, n_head, config.dropout) if cross else None
+        self.ln_3 = nn.LayerNorm(d)
+        self.mlp = ffn
+
+    def forward(self, x: Tensor, memory: Tensor | None = None) -> Tensor:
+        """:param x: (B, T, d_m)
+        :param memory: (B, n, d_m) encoder output (decoder blocks only)
+        :return: (B, T, d_m)
+        """
+        h = self.ln_1(x)
+        x = x + self.attn(h if self.dextra is None else self.dextra(h))
+        if self.cross_attn is not None:
+            if memory is None:
+                raise ValueError("a decoder block needs the encoder output `memory`")
+            x = x + self.cross_attn(self.ln_2(x), memory)
+        return x + self.mlp(self.ln_3(x))
+
+    def fold(self) -> _FoldedBlock:
+        """Fold the linear maps of the q/k/v path (DExTra included) for one-token steps.
+
+        :return: matrices that depend on the parameters only
+        """
+        w, b = self.attn.step_projection()
+        mlp = (self.mlp.c_fc.weight.t(), self.mlp.c_proj.weight.t())
+        if self.dextra is None:
+            return _FoldedBlock(w.t(), b, None, *mlp)
+        return _FoldedBlock(None, None, self.dextra.step_weights(w, b), *mlp)
+
+    def init_step(self, memory: Tensor, max_len: int, weights: _FoldedBlock) -> _BlockCache:
+        """Fold the encoder output into the cross-attention and allocate the key/value buffer.
+
+        :param memory: (B, n, d_m) encoder output
+        :param max_len: tokens the buffer holds
+        :param weights: from :meth:`fold`
+        :return: the block's cache
+        """
+        if self.cross_attn is None:
+            raise ValueError("only decoder blocks (cross=True) decode incrementally")
+        return _BlockCache(
+            weights=weights,
+            self_attn=self.attn.init_step(memory.shape[0], max_len, memory),
+            cross_attn=self.cross_attn.init_step(memory),
+        )
+
+    def step(self, x: Tensor, cache: _BlockCache, t: int, mask_row: Tensor) -> Tensor:
+        """One token through the block (no dropout).
+
+        :param x: (B, 1, d_m) residual stream of token t
+        :param cache: from :meth:`init_step`, holding tokens < t
+        :param t: position of the token
+        :param mask_row: (max_len,) additive causal mask of row t
+        :return: (B, 1, d_m)
+        """
+        b, w = x.shape[0], cache.weights
+        h = _layer_norm(self.ln_1, x).view(b, -1)  # (B, d_m)
+        qkv = torch.addmm(w.qkv_bias, h, w.qkv_weight) if w.dextra is None else self.dextra.step(h, w.dextra)
+        x = self.attn.step(x, qkv, cache.self_attn, t, mask_row)
+        x = self.cross_attn.step(x, _layer_norm(self.ln_2, x), cache.cross_attn)
+        h = self.mlp.step(_layer_norm(self.ln_3, x).view(b, -1), w.mlp_fc_weight, w.mlp_proj_weight)  # (B, d_m)
+        return x + h.unsqueeze(1)
+
+
+class Encoder(nn.Module):
+    """Bidirectional self-attention blocks over the agents of a team, then a LayerNorm."""
+
+    def __init__(self, config: TransformerConfig) -> None:
+        """:param config: sizes and block type"""
+        super().__init__()
+        config.validate()
+        self.config = config
+        self.blocks = nn.ModuleList(Block(config, i, causal=False, cross=False) for i in range(config.n_blocks))
+        self.ln_f = nn.LayerNorm(config.d_model)
+
+    def forward(self, x: Tensor) -> Tensor:
+        """:param x: (B, n, d_m) agent embeddings
+        :return: (B, n, d_m) representations
+        """
+        for block in self.blocks:
+            x = block(x)
+        return self.ln_f(x)
+
+
+@dataclass
+class DecoderWeights:
+    """A decoder's folded q/k/v-path matrices (:meth:`Decoder.fold_weights`), valid while its parameters are unchanged."""
+
+    blocks: list[_FoldedBlock]
+
+
+@dataclass
+class DecoderCache:
+    """State of incremental decoding of one batch of joint decisions."""
+
+    blocks: list[_BlockCache]  # per decoder block: folded weights, key/value buffer, folded encoder output
+    mask: Tensor  # (max_len, max_len) additive causal mask: 0 on and below the diagonal, -inf above
+    max_len: int  # tokens the buffers hold
+    pos: int = 0  # position of the next token to decode
+
+
+class Decoder(nn.Module):
+    """Causal self-attention + attention to the encoder output + FFN per block, then a LayerNorm.
+
+    ``forward`` is the teacher-forced pass over all tokens; ``init_cache`` and ``step`` decode one token at a time
+    with the same result.
+    """
+
+    def __init__(self, config: TransformerConfig) -> None:
+        """:param config: sizes and block type"""
+        super().__init__()
+        config.validate()
+        self.config = config
+        self.blocks = nn.ModuleList(Block(config, i, causal=True, cross=True) for i in range(config.n_blocks))
+        self.ln_f = nn.LayerNorm(config.d_model)
+
+    def forward(self, x: Tensor, memory: Tensor) -> Tensor:
+        """:param x: (B, L, d_m) token inputs (token t's input encodes token t−1's choice)
+        :param memory: (B, n, d_m) encoder output
+        :return: (B, L, d_m); output t depends on inputs <= t only
+        """
+        for block in self.blocks:
+            x = block(x, memory)
+        return self.ln_f(x)
+
+    def fold_weights(self) -> DecoderWeights:
+        """Fold the parameter-only matrices of :meth:`step` once, e.g. once per rollout (weights fixed while collecting).
+
+        Passing the result to :meth:`init_cache` saves most of its cost (for DeLighT, one matrix per group layer).
+        It is not refreshed automatically: fold again after every parameter update.
+
+        :return: the folded matrices
+        """
+        return DecoderWeights([block.fold() for block in self.blocks])
+
+    def init_cache(self, memory: Tensor, max_len: int | None = None, weights: DecoderWeights | None = None) -> DecoderCache:
+        """Prepare incremental decoding of one joint decision: call once, then :meth:`step` per token.
+
+        :param memory: (B, n, d_m) encoder output
+        :param max_len: tokens to decode at most (default ``config.max_len``)
+        :param weights: from :meth:`fold_weights` with the current parameters; folded here when None
+        :return: an empty cache at position 0
+        """
+        max_len = self.config.max_len if max_len is None else max_len
+        weights = self.fold_weights() if weights is None else weights
+        mask = memory.new_full((max_len, max_len), float("-inf")).triu(1)
+        blocks = [block.init_step(memory, max_len, w) for block, w in zip(self.blocks, weights.blocks, strict=True)]
+        return DecoderCache(blocks, mask, max_len)
+
+    def step(self, x_t: Tensor, cache: DecoderCache) -> Tensor:
+        """Decode token t = ``cache.pos``: equal to ``forward(x[:, :t+1], memory)[:, t:t+1]``.
+
+        Appends the token's keys/values to the cache and advances its position. No dropout.
+
+        :param x_t: (B, 1, d_m) input of token t
+        :param cache: from :meth:`init_cache`
+        :return: (B, 1, d_m)
+        """
+        t = cache.pos
+        if t >= cache.max_len:
+            raise IndexError(f"decoder cache holds {cache.max_len} tokens; pass a larger max_len to init_cache")
+        mask_row = cache.mask[t]
+        for block, block_cache in zip(self.blocks, cache.blocks, strict=True):
+            x_t = block.step(x_t, block_cache, t, mask_row)
+        cache.pos = t + 1
+        return _layer_norm(self.ln_f, x_t)

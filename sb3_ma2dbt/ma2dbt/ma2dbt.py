@@ -1,0 +1,451 @@
+"""MA2DBT: Multi-Agent Multi-Action DeLighT Baseline Transformer, on SB3's on-policy machinery."""
+
+from __future__ import annotations
+
+import json
+import zipfile
+from typing import Any, ClassVar, TypeVar
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+import torch.nn.functional as F
+from stable_baselines3.common.buffers import RolloutBuffer
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.utils import FloatSchedule, explained_variance, obs_as_tensor
+from stable_baselines3.common.vec_env import VecEnv
+
+from sb3_ma2dbt.common.buffers import TeamRolloutBuffer
+from sb3_ma2dbt.common.policies import TeamTransformerPolicy, team_spaces
+from sb3_ma2dbt.ma2dbt.policies import MlpPolicy
+
+__all__ = ["DEFAULT_TOTAL_TIMESTEPS", "MA2DBT"]
+
+SelfMA2DBT = TypeVar("SelfMA2DBT", bound="MA2DBT")
+
+#: The budget of ``learn()`` called without one.
+DEFAULT_TOTAL_TIMESTEPS = 100_000
+
+_VALUE_LOSSES = ("huber", "mse")
+
+
+def _saved_algorithm(path: Any) -> str | None:
+    """The algorithm class recorded in an SB3 zip (None when the zip records none).
+
+    :param path: path or file-like object of the zip
+    :return: ``"module.ClassName"`` or a description of the saving algorithm's policy, or None
+    """
+    try:
+        with zipfile.ZipFile(path) as archive:
+            data = json.loads(archive.read("data").decode())
+    except (KeyError, OSError, zipfile.BadZipFile, ValueError):
+        return None
+    finally:
+        if hasattr(path, "seek"):
+            path.seek(0)
+    if "algorithm_class" in data:
+        return str(data["algorithm_class"])
+    policy = data.get("policy_class", {})
+    module = policy.get("__module__", "?") if isinstance(policy, dict) else "?"
+    return f"another algorithm (its policy class comes from {module})"
+
+
+class MA2DBT(OnPolicyAlgorithm):
+    """Multi-Agent Multi-Action DeLighT Baseline Transformer (MA2DBT).
+
+    Paper: Gao et al., "A Sequential Decision Algorithm of Reinforcement Learning for Composite Action
+    Space", IEEE Access (``../shared/paper/ma2dbt-paper.md``), section III and Algorithm 1. Each team's
+    joint composite action is one sequence of L = n·d single choices decided autoregressively by an
+    encoder–decoder transformer (:class:`~sb3_ma2dbt.common.policies.TeamTransformerPolicy`) and trained
+    with PPO's clipped surrogate per token (eq. 14).
+
+    The env must be a team view (:class:`sb3_ma2dbt.TeamEnv`, which every registered id returns):
+    observation ``Box(n_agents, obs_dim)``, one ``MultiDiscrete`` action of every agent's sub-actions.
+    ``MA2DBT("EscortEnv-v0")`` (an env id alone) uses the default policy.
+
+    :param policy: the policy (``"MlpPolicy"`` or a class), or an env id when it is the only argument
+    :param env: the env: a team-view ``gym.Env``, a ``VecEnv`` of them, or a registered env id
+    :param learning_rate: actor learning rate (constant or schedule of the remaining progress)
+    :param n_steps: steps per env in one rollout
+    :param batch_size: team-steps per minibatch (every token of a team-step stays in one minibatch)
+    :param n_epochs: passes over each rollout
+    :param gamma: discount factor
+    :param gae_lambda: GAE's λ
+    :param clip_range: PPO's ε (eq. 14), constant or schedule
+    :param clip_range_vf: clipping of the value update (None: none)
+    :param normalize_advantage: normalise the per-token advantages over each minibatch
+    :param ent_coef: weight of the per-token entropy bonus
+    :param vf_coef: weight of the value loss
+    :param value_loss: ``"huber"`` (MAT's choice, with ``huber_delta``) or ``"mse"``
+    :param huber_delta: δ of the Huber value loss
+    :param max_grad_norm: gradient clipping norm
+    :param target_kl: early-stop an update when the approximate KL exceeds 1.5 × this (None: never)
+    :param stats_window_size: episodes averaged in the rollout logs
+    :param tensorboard_log: tensorboard log folder (None: none)
+    :param policy_kwargs: keyword arguments of the policy (``d_model``, ``n_blocks``, ``block``,
+        ``decision_order``, ``split_actions``, ...)
+    :param verbose: 0 none, 1 training information, 2 debug
+    :param seed: seed of the pseudo-random generators
+    :param device: torch device
+    :param _init_setup_model: build the networks at construction
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy}
+    policy: TeamTransformerPolicy
+    rollout_buffer: TeamRolloutBuffer
+
+    def __init__(
+        self,
+        policy: str | type[TeamTransformerPolicy] = "MlpPolicy",
+        env: GymEnv | str | None = None,
+        learning_rate: float | Schedule = 5e-4,
+        n_steps: int = 256,
+        batch_size: int = 256,
+        n_epochs: int = 10,
+        gamma: float = 0.99,
+        gae_lambda: float = 0.95,
+        clip_range: float | Schedule = 0.2,
+        clip_range_vf: float | Schedule | None = None,
+        normalize_advantage: bool = True,
+        ent_coef: float = 0.01,
+        vf_coef: float = 1.0,
+        value_loss: str = "huber",
+        huber_delta: float = 10.0,
+        max_grad_norm: float = 10.0,
+        target_kl: float | None = None,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+    ) -> None:
+        if env is None and isinstance(policy, str) and policy not in self.policy_aliases:
+            if policy not in gym.registry:
+                raise ValueError(
+                    f"{policy!r} is neither a policy ({list(self.policy_aliases)}) nor a registered env id. "
+                    "Did you `import envs` (done by `import sb3_ma2dbt`) or misspell the id?"
+                )
+            policy, env = "MlpPolicy", policy
+        if env is None and _init_setup_model:
+            raise ValueError("MA2DBT needs an env: MA2DBT('EscortEnv-v0') or MA2DBT('MlpPolicy', env).")
+        if value_loss not in _VALUE_LOSSES:
+            raise ValueError(f"Unknown value_loss {value_loss!r}; choose one of {_VALUE_LOSSES}.")
+        if batch_size < 1 or n_steps < 1 or n_epochs < 1:
+            raise ValueError(f"batch_size, n_steps and n_epochs must be ≥ 1, got {batch_size}, {n_steps}, {n_epochs}.")
+        super().__init__(
+            policy,
+            env,  # type: ignore[arg-type]
+            learning_rate=learning_rate,
+            n_steps=n_steps,
+            gamma=gamma,
+            gae_lambda=gae_lambda,
+            ent_coef=ent_coef,
+            vf_coef=vf_coef,
+            max_grad_norm=max_grad_norm,
+            use_sde=False,
+            sde_sample_freq=-1,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            policy_kwargs=policy_kwargs,
+            verbose=verbose,
+            device=device,
+            seed=seed,
+            _init_setup_model=False,
+        )
+        if self.env is not None:
+            # A clear error naming the problem (not SB3's generic space assertion).
+            team_spaces(self.observation_space, self.action_space)
+        self.batch_size = batch_size
+        self.n_epochs = n_epochs
+        self.clip_range = clip_range
+        self.clip_range_vf = clip_range_vf
+        self.normalize_advantage = normalize_advantage
+        self.value_loss = value_loss
+        self.huber_delta = huber_delta
+        self.target_kl = target_kl
+        self.algorithm_class = f"{type(self).__module__}.{type(self).__qualname__}"
+        if _init_setup_model:
+            self._setup_model()
+
+    def _setup_model(self) -> None:
+        self._setup_lr_schedule()
+        self.set_random_seed(self.seed)
+        self.policy = self.policy_class(  # type: ignore[assignment]
+            self.observation_space, self.action_space, self.lr_schedule, **self.policy_kwargs
+        )
+        self.policy = self.policy.to(self.device)
+        self.rollout_buffer = TeamRolloutBuffer(
+            self.n_steps,
+            self.observation_space,  # type: ignore[arg-type]
+            self.action_space,  # type: ignore[arg-type]
+            token_agent=self.policy.tok_agent.cpu().numpy(),
+            mask_size=self.policy.n_agents * int(self.policy.nvec_agent.sum()),
+            state_dim=0,
+            device=self.device,
+            gamma=self.gamma,
+            gae_lambda=self.gae_lambda,
+            n_envs=self.n_envs,
+        )
+        self.clip_range = FloatSchedule(self.clip_range)
+        if self.clip_range_vf is not None:
+            if isinstance(self.clip_range_vf, (float, int)):
+                assert self.clip_range_vf > 0, "`clip_range_vf` must be positive; pass None to deactivate value clipping."
+            self.clip_range_vf = FloatSchedule(self.clip_range_vf)
+
+    # ------------------------------------------------------------------ rollout
+    def _action_masks(self, env: VecEnv) -> np.ndarray | None:
+        """The envs' current action masks, or None when no env supplies any."""
+        if not self._masks_supported:
+            return None
+        return np.stack(env.env_method("action_masks")).reshape(env.num_envs, -1)
+
+    def collect_rollouts(
+        self,
+        env: VecEnv,
+        callback: BaseCallback,
+        rollout_buffer: RolloutBuffer,
+        n_rollout_steps: int,
+    ) -> bool:
+        """Fill the rollout buffer with team-steps of the current policy (autoregressive, cached decoding).
+
+        :param env: the training VecEnv
+        :param callback: called at every step
+        :param rollout_buffer: the :class:`TeamRolloutBuffer` to fill
+        :param n_rollout_steps: steps per env
+        :return: False when a callback stopped training
+        """
+        assert self._last_obs is not None, "No previous observation was provided"
+        assert isinstance(rollout_buffer, TeamRolloutBuffer)
+        if not hasattr(self, "_masks_supported"):
+            self._masks_supported = env.has_attr("action_masks") and any(env.get_attr("provides_action_masks"))
+        self.policy.set_training_mode(False)
+        n_steps = 0
+        rollout_buffer.reset()
+        callback.on_rollout_start()
+        action_masks = self._action_masks(env)
+        dones = np.zeros(env.num_envs, dtype=bool)
+        while n_steps < n_rollout_steps:
+            with th.no_grad():
+                obs_tensor = obs_as_tensor(self._last_obs, self.device)  # type: ignore[arg-type]
+                masks_tensor = None if action_masks is None else th.as_tensor(action_masks, device=self.device)
+                actions, values, log_probs = self.policy(obs_tensor, action_masks=masks_tensor)
+            actions_np = actions.cpu().numpy()
+            new_obs, rewards, dones, infos = env.step(actions_np)
+            self.num_timesteps += env.num_envs
+            callback.update_locals(locals())
+            if not callback.on_step():
+                return False
+            self._update_info_buffer(infos, dones)
+            n_steps += 1
+
+            # Every agent's value target starts from the team reward; a time-limit end bootstraps each
+            # agent's own value of the final observation (SB3 issue #633).
+            agent_rewards = np.repeat(np.asarray(rewards, dtype=np.float32)[:, None], self.policy.n_agents, axis=1)
+            for idx, done in enumerate(dones):
+                if (
+                    done
+                    and infos[idx].get("terminal_observation") is not None
+                    and infos[idx].get("TimeLimit.truncated", False)
+                ):
+                    terminal_obs = self.policy.obs_to_tensor(infos[idx]["terminal_observation"])[0]
+                    with th.no_grad():
+                        terminal_value = self.policy.predict_values(terminal_obs)[0]  # type: ignore[arg-type]
+                    agent_rewards[idx] += self.gamma * terminal_value.cpu().numpy()
+            rollout_buffer.add(
+                self._last_obs,  # type: ignore[arg-type]
+                actions_np,
+                agent_rewards,
+                self._last_episode_starts,  # type: ignore[arg-type]
+                values,
+                log_probs,
+                action_masks=action_masks,
+            )
+            self._last_obs = new_obs  # type: ignore[assignment]
+            self._last_episode_starts = dones
+            action_masks = self._action_masks(env)
+
+        with th.no_grad():
+            values = self.policy.predict_values(obs_as_tensor(new_obs, self.device))  # type: ignore[arg-type]
+        rollout_buffer.compute_returns_and_advantage(last_values=values, dones=dones)
+        callback.update_locals(locals())
+        callback.on_rollout_end()
+        return True
+
+    # ------------------------------------------------------------------ update
+    def _value_loss(self, returns: th.Tensor, values_pred: th.Tensor) -> th.Tensor:
+        if self.value_loss == "huber":
+            return F.huber_loss(values_pred, returns, delta=self.huber_delta)
+        return F.mse_loss(values_pred, returns)
+
+    def train(self) -> None:
+        """One PPO update on the rollout: the per-token clipped surrogate of eq. 14, entropy, value loss."""
+        self.policy.set_training_mode(True)
+        self._update_learning_rate(self.policy.optimizer)
+        clip_range = self.clip_range(self._current_progress_remaining)  # type: ignore[operator]
+        clip_range_vf = None if self.clip_range_vf is None else self.clip_range_vf(self._current_progress_remaining)  # type: ignore[operator]
+
+        entropy_losses, pg_losses, value_losses, clip_fractions, approx_kl_divs = [], [], [], [], []
+        continue_training = True
+        loss = th.zeros(())
+        for epoch in range(self.n_epochs):
+            approx_kl_divs = []
+            for data in self.rollout_buffer.get(self.batch_size):
+                values, log_prob, entropy = self.policy.evaluate_actions(data.observations, data.actions, data.action_masks)
+                advantages = data.advantages  # (B, L), detached: computed from the rollout
+                if self.normalize_advantage and advantages.numel() > 1:
+                    advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
+
+                # eq. 14: one ratio per token, the surrogate averaged over T·n·d tokens
+                ratio = th.exp(log_prob - data.old_log_prob)
+                policy_loss_1 = advantages * ratio
+                policy_loss_2 = advantages * th.clamp(ratio, 1 - clip_range, 1 + clip_range)
+                policy_loss = -th.min(policy_loss_1, policy_loss_2).mean()
+
+                if clip_range_vf is None:
+                    values_pred = values
+                else:
+                    values_pred = data.old_values + th.clamp(values - data.old_values, -clip_range_vf, clip_range_vf)
+                value_loss = self._value_loss(data.returns, values_pred)
+                entropy_loss = -th.mean(entropy)
+                loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss
+
+                pg_losses.append(policy_loss.item())
+                value_losses.append(value_loss.item())
+                entropy_losses.append(entropy_loss.item())
+                clip_fractions.append(th.mean((th.abs(ratio - 1) > clip_range).float()).item())
+                with th.no_grad():
+                    log_ratio = log_prob - data.old_log_prob
+                    approx_kl_div = th.mean((th.exp(log_ratio) - 1) - log_ratio).cpu().numpy()
+                    approx_kl_divs.append(approx_kl_div)
+                if self.target_kl is not None and approx_kl_div > 1.5 * self.target_kl:
+                    continue_training = False
+                    if self.verbose >= 1:
+                        print(f"Early stopping at step {epoch} due to reaching max kl: {approx_kl_div:.2f}")
+                    break
+
+                self.policy.optimizer.zero_grad()
+                loss.backward()
+                th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
+                self.policy.optimizer.step()
+            self._n_updates += 1
+            if not continue_training:
+                break
+
+        explained_var = explained_variance(self.rollout_buffer.values.flatten(), self.rollout_buffer.returns.flatten())
+        self.logger.record("train/entropy_loss", np.mean(entropy_losses))
+        self.logger.record("train/policy_gradient_loss", np.mean(pg_losses))
+        self.logger.record("train/value_loss", np.mean(value_losses))
+        self.logger.record("train/approx_kl", np.mean(approx_kl_divs))
+        self.logger.record("train/clip_fraction", np.mean(clip_fractions))
+        self.logger.record("train/loss", loss.item())
+        self.logger.record("train/explained_variance", explained_var)
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("train/clip_range", clip_range)
+        if clip_range_vf is not None:
+            self.logger.record("train/clip_range_vf", clip_range_vf)
+
+    def learn(  # type: ignore[override]
+        self: SelfMA2DBT,
+        total_timesteps: int = DEFAULT_TOTAL_TIMESTEPS,
+        callback: MaybeCallback = None,
+        log_interval: int = 1,
+        tb_log_name: str = "MA2DBT",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfMA2DBT:
+        """Train (the default budget is :data:`DEFAULT_TOTAL_TIMESTEPS` team-steps).
+
+        :param total_timesteps: team-steps to train for, summed over the envs
+        :param callback: SB3 callback(s)
+        :param log_interval: iterations between log dumps
+        :param tb_log_name: tensorboard run name
+        :param reset_num_timesteps: restart the timestep count (False to continue a loaded model)
+        :param progress_bar: show a tqdm/rich progress bar
+        :return: the trained model
+        """
+        return super().learn(
+            total_timesteps=total_timesteps,
+            callback=callback,
+            log_interval=log_interval,
+            tb_log_name=tb_log_name,
+            reset_num_timesteps=reset_num_timesteps,
+            progress_bar=progress_bar,
+        )
+
+    def predict(  # type: ignore[override]
+        self,
+        observation: np.ndarray,
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+        action_masks: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        """Actions for one team observation ``(n, obs_dim)`` or a batch ``(B, n, obs_dim)``.
+
+        :param observation: the team observation(s)
+        :param state: unused (no recurrence)
+        :param episode_start: unused
+        :param deterministic: most likely option per token instead of sampling
+        :param action_masks: the env's flat action masks (``env.action_masks()``), or None
+        :return: the flat joint action(s) and None
+        """
+        return self.policy.predict(observation, state, episode_start, deterministic, action_masks=action_masks)
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "_masks_supported"]
+
+    @classmethod
+    def load(  # type: ignore[override]
+        cls: type[SelfMA2DBT],
+        path: Any,
+        env: GymEnv | None = None,
+        device: th.device | str = "auto",
+        custom_objects: dict[str, Any] | None = None,
+        print_system_info: bool = False,
+        force_reset: bool = True,
+        **kwargs: Any,
+    ) -> SelfMA2DBT:
+        """Load a zip saved by this algorithm; a zip of another algorithm is refused with a clear error.
+
+        :param path: the zip (path or file-like)
+        :param env: the env to attach (optional)
+        :param device: torch device
+        :param custom_objects: objects replacing saved ones (SB3's ``load``)
+        :param print_system_info: print the saving and loading systems' versions
+        :param force_reset: reset the env before the next ``learn``
+        :param kwargs: attributes to overwrite on the loaded model
+        :return: the model
+        """
+        saved = _saved_algorithm(_as_zip_path(path))
+        expected = f"{cls.__module__}.{cls.__qualname__}"
+        if saved != expected:
+            raise ValueError(
+                f"{path!s} was saved by {saved or 'an unknown program (no SB3 zip data)'}, not by {expected}; "
+                f"load it with that algorithm's class."
+            )
+        model = super().load(
+            path,
+            env=env,
+            device=device,
+            custom_objects=custom_objects,
+            print_system_info=print_system_info,
+            force_reset=force_reset,
+            **kwargs,
+        )
+        return model  # type: ignore[return-value]
+
+
+def _as_zip_path(path: Any) -> Any:
+    """SB3 appends ``.zip`` to a path without a suffix; do the same when peeking into it."""
+    import pathlib
+
+    if isinstance(path, (str, pathlib.Path)):
+        p = pathlib.Path(path)
+        if not p.exists() and p.with_suffix(".zip").exists():
+            return p.with_suffix(".zip")
+    return path

@@ -1,0 +1,220 @@
+"""Tests of the transformer core: incremental decoding == teacher forcing, causality, equivariance, DeLighT structure."""
+
+from collections.abc import Iterator
+
+import pytest
+import torch
+
+from sb3_ma2dbt.common.transformer import (
+    DExTra,
+    Decoder,
+    Encoder,
+    GroupLinear,
+    TransformerConfig,
+    delight_block_scaling,
+    delight_max_groups,
+    dextra_layout,
+)
+
+CONFIGS = [
+    pytest.param(dict(block=block, n_blocks=n_blocks, **extra), id=f"{block}-{n_blocks}{'-' + name if name else ''}")
+    for block, extra, name in [
+        ("delight", {}, ""),
+        ("delight", {"d_model": 32}, "d32"),  # g_max = 1: one group per layer
+        ("vanilla", {}, ""),
+        ("vanilla", {"n_head": 4}, "4heads"),
+    ]
+    for n_blocks in (1, 2)
+]
+N_AGENTS, SEQ_LEN, BATCH = 4, 12, 3
+
+
+@pytest.fixture(autouse=True, scope="module")
+def one_thread() -> Iterator[None]:
+    """Tiny tensors: one thread is faster and does not fight other processes for cores."""
+    n_threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n_threads)
+
+
+def make(config_kwargs: dict, seed: int = 0) -> tuple[TransformerConfig, Encoder, Decoder]:
+    torch.manual_seed(seed)
+    config = TransformerConfig(**config_kwargs)
+    return config, Encoder(config).eval(), Decoder(config).eval()
+
+
+def inputs(config: TransformerConfig, batch: int = BATCH) -> tuple[torch.Tensor, torch.Tensor]:
+    return torch.randn(batch, N_AGENTS, config.d_model), torch.randn(batch, SEQ_LEN, config.d_model)
+
+
+@pytest.mark.parametrize("config_kwargs", CONFIGS)
+@pytest.mark.parametrize("max_len", [SEQ_LEN, None])
+def test_cache_matches_teacher_forcing(config_kwargs: dict, max_len: int | None) -> None:
+    config, encoder, decoder = make(config_kwargs)
+    obs, x = inputs(config)
+    with torch.no_grad():
+        memory = encoder(obs)
+        full = decoder(x, memory)
+        cache = decoder.init_cache(memory, max_len)
+        assert cache.max_len == (config.max_len if max_len is None else max_len)
+        for t in range(SEQ_LEN):
+            assert cache.pos == t
+            out = decoder.step(x[:, t : t + 1], cache)
+            assert out.shape == (BATCH, 1, config.d_model)
+            torch.testing.assert_close(out, full[:, t : t + 1], atol=1e-5, rtol=0)
+        # a fresh cache decodes the next decision from scratch
+        cache = decoder.init_cache(memory, max_len)
+        torch.testing.assert_close(decoder.step(x[:, :1], cache), full[:, :1], atol=1e-5, rtol=0)
+
+
+@pytest.mark.parametrize("block", ["delight", "vanilla"])
+def test_weights_folded_once_serve_many_decisions(block: str) -> None:
+    config, encoder, decoder = make({"block": block, "n_blocks": 2})
+    with torch.no_grad():
+        weights = decoder.fold_weights()
+        for _ in range(2):
+            obs, x = inputs(config, batch=16)
+            memory = encoder(obs)
+            full = decoder(x, memory)
+            cache = decoder.init_cache(memory, SEQ_LEN, weights=weights)
+            out = torch.cat([decoder.step(x[:, t : t + 1], cache) for t in range(SEQ_LEN)], dim=1)
+            torch.testing.assert_close(out, full, atol=1e-5, rtol=0)
+
+
+def test_step_past_max_len_raises() -> None:
+    _, encoder, decoder = make({})
+    memory = encoder(torch.randn(1, N_AGENTS, 64))
+    cache = decoder.init_cache(memory, max_len=2)
+    with torch.no_grad():
+        decoder.step(torch.randn(1, 1, 64), cache)
+        decoder.step(torch.randn(1, 1, 64), cache)
+        with pytest.raises(IndexError, match="2 tokens"):
+            decoder.step(torch.randn(1, 1, 64), cache)
+
+
+@pytest.mark.parametrize("config_kwargs", CONFIGS)
+def test_causality_and_memory_dependence(config_kwargs: dict) -> None:
+    config, encoder, decoder = make(config_kwargs)
+    obs, x = inputs(config)
+    with torch.no_grad():
+        memory = encoder(obs)
+        out = decoder(x, memory)
+        for t in (0, 5, SEQ_LEN - 1):
+            x_changed = x.clone()
+            x_changed[:, t:] += torch.randn_like(x_changed[:, t:])
+            out_changed = decoder(x_changed, memory)
+            torch.testing.assert_close(out_changed[:, :t], out[:, :t], atol=1e-6, rtol=0)
+            assert not torch.allclose(out_changed[:, t], out[:, t], atol=1e-4)
+        other = decoder(x, encoder(torch.randn_like(obs)))
+        assert (other - out).abs().amax(dim=-1).min() > 1e-4  # every token sees the encoder output
+
+
+@pytest.mark.parametrize("config_kwargs", CONFIGS)
+def test_encoder_is_permutation_equivariant(config_kwargs: dict) -> None:
+    config, encoder, _ = make(config_kwargs)
+    obs, _ = inputs(config)
+    perm = torch.randperm(N_AGENTS)
+    with torch.no_grad():
+        out = encoder(obs)
+        torch.testing.assert_close(encoder(obs[:, perm]), out[:, perm], atol=1e-5, rtol=0)
+    assert out.shape == obs.shape
+
+
+def test_delight_max_groups() -> None:
+    # g_max = 2^ceil(log2(d_m / 32)), at least 1
+    assert [delight_max_groups(d) for d in (16, 32, 48, 64, 128, 256, 512)] == [1, 1, 2, 2, 4, 8, 16]
+
+
+def test_delight_block_wise_scaling_by_hand() -> None:
+    config = TransformerConfig(d_model=256, n_blocks=3)  # N_min 4, N_max 8, w_m 2; g_max = 8
+    # depth floor(linspace(4, 8, 3)); width linspace(2, 2 + 8/4 - 1, 3)
+    assert delight_block_scaling(config) == [(4, 2.0), (6, 2.5), (8, 3.0)]
+    assert delight_block_scaling(TransformerConfig(n_blocks=1)) == [(4, 2.0)]
+    two_blocks = TransformerConfig(n_blocks=2, delight_n_min=3, delight_n_max=8)
+    assert delight_block_scaling(two_blocks) == [(3, 2.0), (8, 2 + 8 / 3 - 1)]
+    # groups 2, 4, 8, ... up to g_max, mirrored; widths from d_h = 128 up to w·256 over ceil(N/2) layers, then down to 128,
+    # rounded to multiples of the group counts of the layer and the next one
+    expected = [
+        ((2, 4, 4, 2), (320, 512, 320, 128)),
+        ((2, 4, 8, 8, 4, 2), (300, 472, 640, 472, 300, 128)),  # 298.7 -> 300, 469.3 -> 472
+        ((2, 4, 8, 8, 8, 8, 4, 2), (288, 448, 608, 768, 608, 448, 288, 128)),
+    ]
+    for (depth, width_mult), (groups, widths) in zip(delight_block_scaling(config), expected, strict=True):
+        layout = dextra_layout(256, depth, width_mult)
+        assert (layout.groups, layout.widths, layout.d_hidden, layout.d_out) == (groups, widths, 128, 128)
+    for stack in (Encoder(config), Decoder(config)):
+        for block, (groups, widths) in zip(stack.blocks, expected, strict=True):
+            layers = block.dextra.layers
+            assert all(isinstance(layer, GroupLinear) for layer in layers)
+            assert tuple(layer.n_groups for layer in layers) == groups
+            assert tuple(layer.n_groups * layer.out_group for layer in layers) == widths
+            # input mixer: layers after the first see their share of the previous output plus all of X (d_h = 128)
+            in_groups = [128 // groups[0]] + [w // g + 128 for w, g in zip(widths[:-1], groups[1:], strict=True)]
+            assert [layer.in_group for layer in layers] == in_groups
+            assert block.dextra.out_proj.in_features == 128 + 128 and block.dextra.out_proj.out_features == 128
+            assert block.attn.n_head == 1 and block.attn.d_attn == 128 and block.attn.d_out == 256
+            assert block.mlp.c_fc.out_features == 64
+
+
+def test_dextra_parameter_count_by_hand() -> None:
+    layout = dextra_layout(64, 4, 2.0)  # d_h = d_o = 32, g_max = 2
+    assert layout.groups == (2, 2, 2, 2) and layout.widths == (80, 128, 80, 32)
+    expected = [
+        (64 * 32 + 32, 2 * 32),  # input Linear d_m -> d_h, LayerNorm
+        (2 * 16 * 40 + 80, 2 * 80),  # layer 1: 2 groups of 16 -> 40, GroupNorm
+        (2 * (40 + 32) * 64 + 128, 2 * 128),  # layer 2: (80/2 + all of X) -> 64 per group
+        (2 * (64 + 32) * 40 + 80, 2 * 80),
+        (2 * (40 + 32) * 16 + 32, 2 * 32),
+        (64 * 32 + 32, 0),  # output Linear (d_o + d_h -> d_o)
+    ]
+    assert sum(p.numel() for p in DExTra(layout).parameters()) == sum(map(sum, expected)) == 25664
+
+
+def test_parameter_counts_delight_vs_vanilla() -> None:
+    counts = {}
+    for block in ("delight", "vanilla"):
+        config = TransformerConfig(block=block)
+        counts[block] = [sum(p.numel() for p in m.parameters()) for m in (Encoder(config), Decoder(config))]
+    print(f"parameters (encoder, decoder), 1 block, d_model 64: {counts}")
+    assert counts == {"delight": [33456, 41936], "vanilla": [50112, 66880]}
+    # DeLighT is deeper but lighter than the vanilla block at the same width
+    assert all(d < v for d, v in zip(counts["delight"], counts["vanilla"], strict=True))
+
+
+def test_bad_block_name_raises() -> None:
+    with pytest.raises(ValueError, match="'fancy'"):
+        TransformerConfig(block="fancy")
+    config = TransformerConfig()
+    config.block = "postnorm"
+    for stack in (Encoder, Decoder):
+        with pytest.raises(ValueError, match="'postnorm'"):
+            stack(config)
+    with pytest.raises(ValueError, match="n_head"):
+        TransformerConfig(block="vanilla", d_model=64, n_head=3)
+
+
+@pytest.mark.parametrize("config_kwargs", CONFIGS)
+def test_gradients_reach_every_parameter(config_kwargs: dict) -> None:
+    config, encoder, decoder = make(config_kwargs)
+    encoder.train(), decoder.train()
+    obs, x = inputs(config)
+    out = decoder(x, encoder(obs))
+    (out * torch.randn_like(out)).sum().backward()
+    for module in (encoder, decoder):
+        for name, param in module.named_parameters():
+            assert param.grad is not None, name
+            assert torch.isfinite(param.grad).all() and param.grad.abs().sum() > 0, name
+
+
+def test_dropout_only_in_training_forward() -> None:
+    config, encoder, decoder = make({"dropout": 0.5})
+    obs, x = inputs(config)
+    memory = encoder(obs)
+    decoder.train()
+    assert not torch.allclose(decoder(x, memory), decoder(x, memory))
+    decoder.eval()
+    with torch.no_grad():
+        full = decoder(x, memory)
+        cache = decoder.init_cache(memory)
+        torch.testing.assert_close(decoder.step(x[:, :1], cache), full[:, :1], atol=1e-5, rtol=0)
