@@ -5,9 +5,9 @@ Importing the package registers the environments of :mod:`envs` with gymnasium
 """
 
 import envs  # noqa: F401  (registers the gymnasium ids)
-from sb3_ma2dbt.ma2dbt import MA2DBT
+from sb3_ma2dbt.ma2dbt import MA2DBT, MA2DT, MA2T, MAT
 from sb3_ma2dbt.team_env import TeamEnv, make_team_env
 
 __version__ = "0.1.0"
 
-__all__ = ["MA2DBT", "TeamEnv", "__version__", "make_team_env"]
+__all__ = ["MA2DBT", "MA2DT", "MA2T", "MAT", "TeamEnv", "__version__", "make_team_env"]

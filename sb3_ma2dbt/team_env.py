@@ -193,7 +193,7 @@ class TeamEnv(gym.Env):
         }
         if self.provides_action_masks:
             info["action_masks"] = self._masks.copy()
-        if hasattr(self.par_env, "state"):
+        if callable(getattr(self.par_env, "state", None)):
             try:
                 info["state"] = np.asarray(self.par_env.state(), dtype=np.float32)
             except NotImplementedError:

@@ -31,6 +31,7 @@ class TeamRolloutBufferSamples(NamedTuple):
     returns: th.Tensor  # (B, n)
     action_masks: th.Tensor  # (B, n * sum(nvec_agent)) bool, the env's layout
     states: th.Tensor  # (B, state_dim) the env's state() (or the flat joint observation)
+    critic_targets: th.Tensor  # (B,) TD(λ) target of the taken joint action's Q (zeros without a critic)
 
 
 class TeamRolloutBuffer(RolloutBuffer):
@@ -88,6 +89,7 @@ class TeamRolloutBuffer(RolloutBuffer):
         self.token_advantages = np.zeros((t, e, self.n_tokens), dtype=np.float32)
         self.action_masks = np.ones((t, e, self.mask_size), dtype=bool)
         self.states = np.zeros((t, e, self.state_dim), dtype=np.float32)
+        self.critic_targets = np.zeros((t, e), dtype=np.float32)
         self.generator_ready = False
         self.pos = 0
         self.full = False
@@ -169,6 +171,7 @@ class TeamRolloutBuffer(RolloutBuffer):
                 "returns",
                 "action_masks",
                 "states",
+                "critic_targets",
             ):
                 self.__dict__[name] = self.swap_and_flatten(self.__dict__[name])
             self.generator_ready = True
@@ -189,4 +192,5 @@ class TeamRolloutBuffer(RolloutBuffer):
             returns=self.to_torch(self.returns[batch_inds]),
             action_masks=th.as_tensor(self.action_masks[batch_inds], device=self.device),
             states=self.to_torch(self.states[batch_inds]),
+            critic_targets=self.to_torch(self.critic_targets[batch_inds].reshape(-1)),
         )

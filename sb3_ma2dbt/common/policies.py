@@ -293,6 +293,21 @@ class TeamTransformerPolicy(ActorCriticPolicy):
         return logits.masked_fill(~valid, _MASKED_LOGIT)
 
     # ------------------------------------------------------------------ the two paths
+    def _teacher_forced(
+        self, obs: th.Tensor, actions: th.Tensor, action_masks: th.Tensor | None
+    ) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+        """One teacher-forced pass: values ``(B, n)``, tokens ``(B, L)``, masked log π of every option ``(B, L, m_max)``."""
+        batch = obs.shape[0]
+        rep, values = self.encode(obs)
+        tokens = self.actions_to_tokens(actions)  # (B, L)
+        gid = tokens + self.tok_type_offset  # (B, L) option ids
+        start = th.full((batch, 1), self.start_index, dtype=th.long, device=gid.device)
+        prev = th.cat([start, gid[:, :-1]], dim=1)  # shift right: token t sees the option chosen at t-1
+        x = self.option_embed(prev) + self.token_pos_embed + self.rep_proj(rep)[:, self.tok_agent]  # (B, L, d_model)
+        h = self.decoder(x, rep)  # (B, L, d_model)
+        logits = self._masked_logits(h, self.token_masks(action_masks, batch))
+        return values, tokens, F.log_softmax(logits, dim=-1)  # (B, L, m_max)
+
     def evaluate_actions(  # type: ignore[override]
         self, obs: th.Tensor, actions: th.Tensor, action_masks: th.Tensor | None = None
     ) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
@@ -303,19 +318,25 @@ class TeamTransformerPolicy(ActorCriticPolicy):
         :param action_masks: ``(B, n * sum(nvec_agent))`` or None
         :return: values ``(B, n)``, log_prob ``(B, L)``, entropy ``(B, L)`` (decision order)
         """
-        batch = obs.shape[0]
-        rep, values = self.encode(obs)
-        tokens = self.actions_to_tokens(actions)  # (B, L)
-        gid = tokens + self.tok_type_offset  # (B, L) option ids
-        start = th.full((batch, 1), self.start_index, dtype=th.long, device=gid.device)
-        prev = th.cat([start, gid[:, :-1]], dim=1)  # shift right: token t sees the option chosen at t-1
-        x = self.option_embed(prev) + self.token_pos_embed + self.rep_proj(rep)[:, self.tok_agent]  # (B, L, d_model)
-        h = self.decoder(x, rep)  # (B, L, d_model)
-        logits = self._masked_logits(h, self.token_masks(action_masks, batch))
-        log_p = F.log_softmax(logits, dim=-1)  # (B, L, m_max)
+        values, tokens, log_p = self._teacher_forced(obs, actions, action_masks)
         log_prob = th.gather(log_p, 2, tokens.unsqueeze(-1)).squeeze(-1)
         entropy = -(log_p.exp() * log_p).sum(-1)
         return values, log_prob, entropy
+
+    @th.no_grad()
+    def token_probs(
+        self, obs: th.Tensor, actions: th.Tensor, action_masks: th.Tensor | None = None
+    ) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+        """The masked π of every token given the stored earlier tokens (what the baselines average over).
+
+        :param obs: ``(B, n, obs_dim)``
+        :param actions: ``(B, n * d)`` flat env actions
+        :param action_masks: ``(B, n * sum(nvec_agent))`` or None
+        :return: values ``(B, n)``, tokens ``(B, L)``, probabilities ``(B, L, m_max)`` (0 on masked options)
+        """
+        values, tokens, log_p = self._teacher_forced(obs, actions, action_masks)
+        probs = log_p.exp()
+        return values, tokens, probs * self.token_masks(action_masks, obs.shape[0])
 
     @th.no_grad()
     def sample(

@@ -15,10 +15,19 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
-from stable_baselines3.common.utils import FloatSchedule, explained_variance, obs_as_tensor
+from stable_baselines3.common.utils import FloatSchedule, explained_variance, obs_as_tensor, polyak_update
 from stable_baselines3.common.vec_env import VecEnv
 
+from sb3_ma2dbt.common.baselines import (
+    BASELINES,
+    CRITIC_BASELINES,
+    counterfactual_advantage,
+    optimal_advantage,
+    q_minus_v_advantage,
+    td_lambda_targets,
+)
 from sb3_ma2dbt.common.buffers import TeamRolloutBuffer
+from sb3_ma2dbt.common.critic import TokenQCritic
 from sb3_ma2dbt.common.policies import TeamTransformerPolicy, team_spaces
 from sb3_ma2dbt.ma2dbt.policies import MlpPolicy
 
@@ -83,6 +92,15 @@ class MA2DBT(OnPolicyAlgorithm):
     :param huber_delta: δ of the Huber value loss
     :param max_grad_norm: gradient clipping norm
     :param target_kl: early-stop an update when the approximate KL exceeds 1.5 × this (None: never)
+    :param baseline: the per-token advantage X̂ (section III.C): ``"gae"`` (V only), ``"q_minus_v"``
+        (eq. 18), ``"counterfactual"`` (eq. 19, the paper's form and the default until the escort and toy
+        envs measure otherwise), ``"counterfactual_prefix"`` (eq. 19 with Q conditioned on the earlier
+        tokens: unbiased for an autoregressive policy) or ``"optimal"`` (eq. 21)
+    :param critic_learning_rate: learning rate of the Q critic's own Adam (the paper: 1e-4)
+    :param critic_lambda: λ of the critic's TD(λ) targets (pymarl's COMA: 0.8)
+    :param critic_tau: Polyak coefficient of the target critic, applied after **every critic optimizer
+        step** (θ' ← τ θ + (1 − τ) θ'; 1.0 copies)
+    :param critic_kwargs: ``d_model`` and ``n_layers`` of the critic
     :param stats_window_size: episodes averaged in the rollout logs
     :param tensorboard_log: tensorboard log folder (None: none)
     :param policy_kwargs: keyword arguments of the policy (``d_model``, ``n_blocks``, ``block``,
@@ -116,6 +134,11 @@ class MA2DBT(OnPolicyAlgorithm):
         huber_delta: float = 10.0,
         max_grad_norm: float = 10.0,
         target_kl: float | None = None,
+        baseline: str = "counterfactual",
+        critic_learning_rate: float = 1e-4,
+        critic_lambda: float = 0.8,
+        critic_tau: float = 0.01,
+        critic_kwargs: dict[str, Any] | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -135,6 +158,10 @@ class MA2DBT(OnPolicyAlgorithm):
             raise ValueError("MA2DBT needs an env: MA2DBT('EscortEnv-v0') or MA2DBT('MlpPolicy', env).")
         if value_loss not in _VALUE_LOSSES:
             raise ValueError(f"Unknown value_loss {value_loss!r}; choose one of {_VALUE_LOSSES}.")
+        if baseline not in BASELINES:
+            raise ValueError(f"Unknown baseline {baseline!r}; choose one of {BASELINES}.")
+        if not 0.0 < critic_tau <= 1.0:
+            raise ValueError(f"critic_tau must be in (0, 1], got {critic_tau}.")
         if batch_size < 1 or n_steps < 1 or n_epochs < 1:
             raise ValueError(f"batch_size, n_steps and n_epochs must be ≥ 1, got {batch_size}, {n_steps}, {n_epochs}.")
         super().__init__(
@@ -168,6 +195,13 @@ class MA2DBT(OnPolicyAlgorithm):
         self.value_loss = value_loss
         self.huber_delta = huber_delta
         self.target_kl = target_kl
+        self.baseline = baseline
+        self.critic_learning_rate = critic_learning_rate
+        self.critic_lambda = critic_lambda
+        self.critic_tau = critic_tau
+        self.critic_kwargs = dict(critic_kwargs or {})
+        self.state_dim: int | None = None
+        self.state_source: str | None = None
         self.algorithm_class = f"{type(self).__module__}.{type(self).__qualname__}"
         if _init_setup_model:
             self._setup_model()
@@ -179,13 +213,14 @@ class MA2DBT(OnPolicyAlgorithm):
             self.observation_space, self.action_space, self.lr_schedule, **self.policy_kwargs
         )
         self.policy = self.policy.to(self.device)
+        self._setup_critic()
         self.rollout_buffer = TeamRolloutBuffer(
             self.n_steps,
             self.observation_space,  # type: ignore[arg-type]
             self.action_space,  # type: ignore[arg-type]
             token_agent=self.policy.tok_agent.cpu().numpy(),
             mask_size=self.policy.n_agents * int(self.policy.nvec_agent.sum()),
-            state_dim=0,
+            state_dim=self.state_dim or 0,
             device=self.device,
             gamma=self.gamma,
             gae_lambda=self.gae_lambda,
@@ -196,6 +231,88 @@ class MA2DBT(OnPolicyAlgorithm):
             if isinstance(self.clip_range_vf, (float, int)):
                 assert self.clip_range_vf > 0, "`clip_range_vf` must be positive; pass None to deactivate value clipping."
             self.clip_range_vf = FloatSchedule(self.clip_range_vf)
+
+    @property
+    def uses_critic(self) -> bool:
+        """Whether the baseline needs the Q critic."""
+        return self.baseline in CRITIC_BASELINES
+
+    def _setup_critic(self) -> None:
+        """Build the Q critic, its target and its optimizer (critic baselines only).
+
+        The critic's input is the env's ``state()`` when every env exposes a ``state_space``; otherwise it
+        falls back to the flat joint observation (``state_source == "obs"``, said once at ``verbose ≥ 1``).
+        """
+        self.critic: TokenQCritic | None = None
+        self.critic_target: TokenQCritic | None = None
+        self.critic_optimizer: th.optim.Optimizer | None = None
+        if not self.uses_critic:
+            return
+        if self.state_dim is None:  # a new model (a loaded one keeps its saved state_dim / state_source)
+            self.state_source, self.state_dim = self._find_state(self.env)
+            if self.state_source == "obs" and self.verbose >= 1:
+                print(f"MA2DBT: the env gives no state(); the {self.baseline} critic sees the joint observation.")
+        context = "prefix" if self.baseline == "counterfactual_prefix" else "all"
+        policy = self.policy
+
+        def make() -> TokenQCritic:
+            return TokenQCritic(
+                int(self.state_dim),  # type: ignore[arg-type]
+                policy.tok_col_index,
+                policy.tok_col_valid,
+                policy.n_options,
+                context=context,
+                **self.critic_kwargs,
+            ).to(self.device)
+
+        self.critic = make()
+        self.critic_target = make()
+        self.critic_target.load_state_dict(self.critic.state_dict())
+        self.critic_target.requires_grad_(False)
+        self.critic_optimizer = th.optim.Adam(self.critic.parameters(), lr=self.critic_learning_rate)
+
+    def _find_state(self, env: VecEnv | None) -> tuple[str, int]:
+        """Where the critic's state comes from: ``("state", dim)`` or the fallback ``("obs", n · obs_dim)``."""
+        joint_obs = ("obs", int(np.prod(self.observation_space.shape)))  # type: ignore[union-attr]
+        if env is None:
+            return joint_obs
+        try:
+            state_spaces = env.get_attr("state_space")
+        except AttributeError:
+            return joint_obs
+        if all(space is not None and len(space.shape) == 1 for space in state_spaces):
+            dims = {int(space.shape[0]) for space in state_spaces}
+            if len(dims) == 1:
+                return "state", dims.pop()
+        return joint_obs
+
+    def _states_from_infos(self, obs: np.ndarray, infos: list[dict[str, Any]] | None) -> np.ndarray:
+        """The critic's input for the current observations: the envs' ``info["state"]`` or the flat observation."""
+        if self.state_source == "obs" or infos is None:
+            return np.asarray(obs, dtype=np.float32).reshape(len(obs), -1)
+        states = []
+        for idx, info in enumerate(infos):
+            if "state" not in info:
+                raise ValueError(
+                    f"Env {idx} gave no info['state'] although its state_space is set; the {self.baseline} critic needs it."
+                )
+            states.append(np.asarray(info["state"], dtype=np.float32).reshape(-1))
+        return np.stack(states)
+
+    def _current_infos(self, env: VecEnv, infos: list[dict[str, Any]], dones: np.ndarray) -> list[dict[str, Any]]:
+        """The infos of the current observations: after an automatic reset they are the reset's infos."""
+        reset_infos = getattr(env, "reset_infos", None)
+        return [
+            reset_infos[i] if done and reset_infos is not None else info for i, (info, done) in enumerate(zip(infos, dones))
+        ]
+
+    def _setup_learn(self, *args: Any, **kwargs: Any) -> Any:
+        before = self._last_obs
+        result = super()._setup_learn(*args, **kwargs)
+        if self.uses_critic and (self._last_obs is not before or getattr(self, "_last_states", None) is None):
+            reset_infos = getattr(self.env, "reset_infos", None)
+            self._last_states = self._states_from_infos(self._last_obs, reset_infos)  # type: ignore[arg-type]
+        return result
 
     # ------------------------------------------------------------------ rollout
     def _action_masks(self, env: VecEnv) -> np.ndarray | None:
@@ -264,17 +381,72 @@ class MA2DBT(OnPolicyAlgorithm):
                 values,
                 log_probs,
                 action_masks=action_masks,
+                states=self._last_states if self.uses_critic else None,
             )
+            if self.uses_critic:
+                self._last_states = self._states_from_infos(new_obs, self._current_infos(env, infos, dones))
             self._last_obs = new_obs  # type: ignore[assignment]
             self._last_episode_starts = dones
             action_masks = self._action_masks(env)
 
         with th.no_grad():
-            values = self.policy.predict_values(obs_as_tensor(new_obs, self.device))  # type: ignore[arg-type]
+            last_obs = obs_as_tensor(new_obs, self.device)  # type: ignore[arg-type]
+            values = self.policy.predict_values(last_obs)
         rollout_buffer.compute_returns_and_advantage(last_values=values, dones=dones)
+        if self.uses_critic:
+            masks_tensor = None if action_masks is None else th.as_tensor(action_masks, device=self.device)
+            with th.no_grad():
+                next_actions = self.policy(last_obs, action_masks=masks_tensor)[0]  # a ~ π at the bootstrap state
+            self._critic_advantages_and_targets(rollout_buffer, next_actions, dones)
         callback.update_locals(locals())
         callback.on_rollout_end()
         return True
+
+    @th.no_grad()
+    def _critic_advantages_and_targets(
+        self, buffer: TeamRolloutBuffer, next_actions: th.Tensor, last_dones: np.ndarray
+    ) -> None:
+        """Per-token advantages of the critic baselines and the critic's TD(λ) targets for one rollout.
+
+        π is the masked policy of the rollout itself (a teacher-forced pass with the rollout's weights), so
+        the baseline averages over exactly the distribution whose log-probabilities the update differentiates.
+
+        :param buffer: the filled rollout buffer (arrays still ``(T, E, ...)``)
+        :param next_actions: ``(E, n · d)`` actions sampled at the observation after the last step
+        :param last_dones: ``(E,)`` whether the last step ended an episode
+        """
+        assert self.critic is not None and self.critic_target is not None
+        steps, n_envs = buffer.buffer_size, buffer.n_envs
+
+        def flat(array: np.ndarray) -> th.Tensor:
+            return th.as_tensor(array.reshape(steps * n_envs, *array.shape[2:]), device=self.device)
+
+        states = flat(buffer.states)
+        values, tokens, probs = self.policy.token_probs(
+            flat(buffer.observations), flat(buffer.actions), flat(buffer.action_masks)
+        )
+        q = self.critic(states, tokens)  # (T·E, L, m_max)
+
+        # TD(λ) targets on the taken joint actions, from the target network (COMA; our choice over eq. 22's form).
+        next_tokens = self.policy.actions_to_tokens(next_actions)
+        last_q = self.critic_target.joint_q(th.as_tensor(self._last_states, device=self.device), next_tokens)  # (E,)
+        q_target = self.critic_target.joint_q(states, tokens).reshape(steps, n_envs)
+        next_q = th.cat([q_target[1:], last_q.unsqueeze(0)], dim=0)  # (T, E): Q̂(s_{t+1}, a_{t+1})
+        dones = np.concatenate([buffer.episode_starts[1:], np.asarray(last_dones, dtype=np.float32)[None]], axis=0)
+        rewards = th.as_tensor(buffer.rewards.mean(-1), device=self.device)  # team reward (+ time-limit bootstrap)
+        targets = td_lambda_targets(rewards, next_q, th.as_tensor(dones, device=self.device), self.gamma, self.critic_lambda)
+        buffer.critic_targets = targets.cpu().numpy().astype(np.float32)
+
+        if self.baseline == "q_minus_v":
+            advantages = q_minus_v_advantage(self.critic.joint_q(states, tokens), values, self.policy.tok_agent)
+        elif self.baseline == "optimal":
+            advantages = optimal_advantage(q, probs, tokens)
+        else:  # counterfactual (all other tokens) or counterfactual_prefix (earlier tokens): the critic's context
+            advantages = counterfactual_advantage(q, probs, tokens)
+        buffer.token_advantages = advantages.reshape(steps, n_envs, -1).cpu().numpy().astype(np.float32)
+        self._q_explained_variance = explained_variance(
+            self.critic.joint_q(states, tokens).cpu().numpy(), targets.reshape(-1).cpu().numpy()
+        )
 
     # ------------------------------------------------------------------ update
     def _value_loss(self, returns: th.Tensor, values_pred: th.Tensor) -> th.Tensor:
@@ -290,6 +462,8 @@ class MA2DBT(OnPolicyAlgorithm):
         clip_range_vf = None if self.clip_range_vf is None else self.clip_range_vf(self._current_progress_remaining)  # type: ignore[operator]
 
         entropy_losses, pg_losses, value_losses, clip_fractions, approx_kl_divs = [], [], [], [], []
+        critic_losses: list[float] = []
+        advantages_all = self.rollout_buffer.token_advantages
         continue_training = True
         loss = th.zeros(())
         for epoch in range(self.n_epochs):
@@ -332,6 +506,8 @@ class MA2DBT(OnPolicyAlgorithm):
                 loss.backward()
                 th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
                 self.policy.optimizer.step()
+                if self.critic is not None:
+                    critic_losses.append(self._critic_step(data))
             self._n_updates += 1
             if not continue_training:
                 break
@@ -346,8 +522,35 @@ class MA2DBT(OnPolicyAlgorithm):
         self.logger.record("train/explained_variance", explained_var)
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("train/clip_range", clip_range)
+        self.logger.record("train/advantage_mean", float(np.mean(advantages_all)))
+        self.logger.record("train/advantage_std", float(np.std(advantages_all)))
+        if critic_losses:
+            self.logger.record("train/critic_loss", float(np.mean(critic_losses)))
+            self.logger.record("train/q_explained_variance", float(self._q_explained_variance))
         if clip_range_vf is not None:
             self.logger.record("train/clip_range_vf", clip_range_vf)
+
+    def _critic_step(self, data: Any) -> float:
+        """One critic update on a minibatch: every token's Q of the taken action regresses on the TD(λ) target.
+
+        :param data: the minibatch (:class:`~sb3_ma2dbt.common.buffers.TeamRolloutBufferSamples`)
+        :return: the critic loss
+        """
+        assert self.critic is not None and self.critic_target is not None and self.critic_optimizer is not None
+        q_taken = self.critic.taken(data.states, self.policy.actions_to_tokens(data.actions))  # (B, L)
+        critic_loss = F.mse_loss(q_taken, data.critic_targets.unsqueeze(-1).expand_as(q_taken))
+        self.critic_optimizer.zero_grad()
+        critic_loss.backward()
+        th.nn.utils.clip_grad_norm_(self.critic.parameters(), self.max_grad_norm)
+        self.critic_optimizer.step()
+        polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.critic_tau)
+        return critic_loss.item()
+
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        state_dicts = ["policy", "policy.optimizer"]
+        if self.uses_critic:
+            state_dicts += ["critic", "critic_target", "critic_optimizer"]
+        return state_dicts, []
 
     def learn(  # type: ignore[override]
         self: SelfMA2DBT,
@@ -397,7 +600,7 @@ class MA2DBT(OnPolicyAlgorithm):
         return self.policy.predict(observation, state, episode_start, deterministic, action_masks=action_masks)
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_masks_supported"]
+        return [*super()._excluded_save_params(), "_masks_supported", "_last_states", "_q_explained_variance"]
 
     @classmethod
     def load(  # type: ignore[override]

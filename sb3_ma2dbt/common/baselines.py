@@ -1,0 +1,139 @@
+"""Per-token advantages X̂ of MA2DBT's baselines (paper section III.C, eqs. 15–21) and the critic's TD(λ) targets.
+
+Every function here is plain tensor arithmetic on given Q values and policy probabilities, so the tests can
+check them against hand computations. Shapes: B team-steps, L tokens, m options (padded to the largest
+sub-action; padded and masked options have probability 0 and never contribute).
+
+============================  =========================================================================
+baseline                      X̂ for token t
+============================  =========================================================================
+``gae``                       GAE(γ, λ) from the actor's per-agent V (computed by the rollout buffer)
+``q_minus_v``                 eq. 18: Q(s, a) − V(s), the same for every token of an agent
+``counterfactual``            eq. 19 (COMA): Q_t(s, a₋ₜ, a_t) − Σ_a′ π_t(a′) Q_t(s, a₋ₜ, a′), a₋ₜ = all other tokens
+``counterfactual_prefix``     eq. 19 with Q_t conditioned on the earlier tokens a₍<t₎ only
+``optimal``                   eq. 21: Q_t(s, a₋ₜ, a_t) − Σ w Q_t / Σ w, w = π (1 + ‖π‖² − 2π)
+============================  =========================================================================
+
+Why the prefix form: in an autoregressive policy the later tokens depend on a_t, so a baseline that
+conditions on a₍>t₎ (the paper's "all other actions") is not independent of a_t and biases the policy
+gradient (eq. 15 needs b independent of a_t). Conditioned on a₍<t₎ only, the baseline is a function of
+what token t's distribution already sees, and the per-token advantages telescope:
+Σ_t [Q_t(s, a₍≤t₎) − E_{π_t} Q_t(s, a₍<t₎, ·)] = Q(s, a) − V(s) when Q_t(s, a₍≤t₎) = E_π[Q(s, a) | a₍≤t₎]
+(the multi-agent multi-action advantage decomposition, eq. 13).
+
+The optimal weights: for a softmax policy with logits z, ∇_z log π(a) = e_a − π, so
+‖∇_z log π(a)‖² = 1 − 2π_a + ‖π‖², and eq. 21's ratio of expectations over a ~ π has weights
+w_a = π_a (1 + ‖π‖² − 2π_a).
+"""
+
+from __future__ import annotations
+
+import torch as th
+
+__all__ = [
+    "BASELINES",
+    "CRITIC_BASELINES",
+    "counterfactual_advantage",
+    "expected_q",
+    "optimal_advantage",
+    "optimal_weights",
+    "q_minus_v_advantage",
+    "td_lambda_targets",
+]
+
+BASELINES = ("gae", "q_minus_v", "counterfactual", "counterfactual_prefix", "optimal")
+#: Baselines that need the Q critic (and so the env's state or the joint observation).
+CRITIC_BASELINES = ("q_minus_v", "counterfactual", "counterfactual_prefix", "optimal")
+
+
+def _taken(q: th.Tensor, tokens: th.Tensor) -> th.Tensor:
+    """Q of the taken option of every token: ``(B, L, m)``, ``(B, L)`` → ``(B, L)``."""
+    return th.gather(q, 2, tokens.long().unsqueeze(-1)).squeeze(-1)
+
+
+def expected_q(q: th.Tensor, probs: th.Tensor) -> th.Tensor:
+    """Σ_a′ π_t(a′) Q_t(a′) per token (the counterfactual baseline of eq. 19).
+
+    :param q: ``(B, L, m)`` Q of every option of every token
+    :param probs: ``(B, L, m)`` the (masked) policy's probabilities
+    :return: ``(B, L)``
+    """
+    return (probs * q).sum(-1)
+
+
+def counterfactual_advantage(q: th.Tensor, probs: th.Tensor, tokens: th.Tensor) -> th.Tensor:
+    """Eq. 19: X̂_t = Q_t(a_t) − Σ_a′ π_t(a′) Q_t(a′).
+
+    With Q conditioned on all other tokens this is the paper's (COMA's) form; with Q conditioned on the
+    earlier tokens only it is the unbiased ``counterfactual_prefix`` form.
+
+    :param q: ``(B, L, m)``
+    :param probs: ``(B, L, m)``
+    :param tokens: ``(B, L)`` the taken options
+    :return: ``(B, L)``
+    """
+    return _taken(q, tokens) - expected_q(q, probs)
+
+
+def optimal_weights(probs: th.Tensor) -> th.Tensor:
+    """Eq. 21's weights for a softmax policy: w = π (1 + ‖π‖² − 2π) = π ‖e_a − π‖².
+
+    :param probs: ``(B, L, m)``
+    :return: ``(B, L, m)`` (0 wherever π is 0)
+    """
+    norm2 = (probs * probs).sum(-1, keepdim=True)
+    return probs * (1.0 + norm2 - 2.0 * probs)
+
+
+def optimal_advantage(q: th.Tensor, probs: th.Tensor, tokens: th.Tensor) -> th.Tensor:
+    """Eq. 21: X̂_t = Q_t(a_t) − Σ_a w_a Q_t(a) / Σ_a w_a.
+
+    A deterministic token (π one-hot) has all weights 0: its gradient is 0 whatever the baseline, and its
+    baseline falls back to the counterfactual one.
+
+    :param q: ``(B, L, m)``
+    :param probs: ``(B, L, m)``
+    :param tokens: ``(B, L)``
+    :return: ``(B, L)``
+    """
+    w = optimal_weights(probs)
+    total = w.sum(-1)
+    baseline = th.where(total > 1e-12, (w * q).sum(-1) / total.clamp_min(1e-12), expected_q(q, probs))
+    return _taken(q, tokens) - baseline
+
+
+def q_minus_v_advantage(q_joint: th.Tensor, values: th.Tensor, token_agent: th.Tensor) -> th.Tensor:
+    """Eq. 18: X̂ = Q(s, a) − V(s), V from the token's agent.
+
+    :param q_joint: ``(B,)`` Q of the taken joint action
+    :param values: ``(B, n)`` per-agent values
+    :param token_agent: ``(L,)`` agent of every token
+    :return: ``(B, L)``
+    """
+    return q_joint.unsqueeze(-1) - values[:, token_agent]
+
+
+def td_lambda_targets(rewards: th.Tensor, next_q: th.Tensor, dones: th.Tensor, gamma: float, gae_lambda: float) -> th.Tensor:
+    """TD(λ) returns of the taken joint actions (COMA's critic targets), backwards over time.
+
+    G_t = r_t + γ (1 − done_t) [(1 − λ) Q̂(s_{t+1}, a_{t+1}) + λ G_{t+1}], with G_T replaced by Q̂ at the
+    last step (so the last step's target is the one-step TD target).
+
+    :param rewards: ``(T, E)`` team rewards (time-limit ends already bootstrapped into them)
+    :param next_q: ``(T, E)`` target-network Q̂ of the next step's state and taken joint action
+    :param dones: ``(T, E)`` 1 where step t ended an episode (no bootstrap across it)
+    :param gamma: discount
+    :param gae_lambda: λ
+    :return: ``(T, E)`` targets
+    """
+    targets = th.zeros_like(rewards)
+    following = next_q[-1]
+    for t in reversed(range(rewards.shape[0])):
+        not_done = 1.0 - dones[t]
+        if t == rewards.shape[0] - 1:
+            bootstrap = next_q[t]
+        else:
+            bootstrap = (1.0 - gae_lambda) * next_q[t] + gae_lambda * following
+        targets[t] = rewards[t] + gamma * not_done * bootstrap
+        following = targets[t]
+    return targets
