@@ -146,6 +146,11 @@ class TeamEnv(gym.Env):
         state_space = getattr(par_env, "state_space", None)
         self.state_space: spaces.Space | None = state_space if isinstance(state_space, spaces.Box) else None
         self.render_mode = getattr(par_env, "render_mode", None)
+        # Advertise the wrapped env's render modes (check_env and make_vec_env rely on them).
+        par_metadata = getattr(par_env, "metadata", None) or {}
+        self.metadata = {**self.metadata, "render_modes": list(par_metadata.get("render_modes", []))}
+        if "render_fps" in par_metadata:
+            self.metadata["render_fps"] = par_metadata["render_fps"]
 
         self._alive = np.ones(self.n_agents, dtype=np.float32)
         self._masks = np.ones(int(self.nvec_agent.sum()) * self.n_agents, dtype=bool)
