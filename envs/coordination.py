@@ -11,7 +11,8 @@ settle on a safe but sub-optimal joint action:
     u=1     -30      7      6
     u=2       0      0      5
 
-Each step draws a context ``c`` uniformly from {0, 1, 2}, shown to every agent. A chosen option ``a`` has
+Each step draws a context ``c`` uniformly from {0, …, n_contexts − 1} (``n_contexts`` ≤ 3), shown to every
+agent. A chosen option ``a`` has
 the relabelled value ``u = (a - c) mod 3``, so the right options depend on the observation. The edges of
 the game are every pair of consecutive sub-actions of one agent (*within* an agent) and the first
 sub-actions of consecutive agents (*across* agents); the team reward is the sum of the climbing payoffs
@@ -22,6 +23,7 @@ agents             ``agent_0`` … ``agent_{n-1}`` (``n_agents=2``)
 action (each)      ``MultiDiscrete([3] * n_sub)`` (``n_sub=2``)
 observation        ``Box(0, 1, (3 + n_agents,))``: one-hot context, one-hot agent index
 reward             every agent receives the team reward, in [-30/11, 1]
+contexts           ``n_contexts=3``; with 1 the game is stateless (context always 0)
 optimum            every sub-action ``a = c``: reward 1 per step, return ``max_cycles``
 episode            ``max_cycles`` steps (8), then truncation
 state              the context one-hot (3,)
@@ -52,14 +54,20 @@ class CoordinationGame(ParallelEnv):
     :param n_agents: number of agents (≥ 1)
     :param n_sub: sub-actions per agent (≥ 1)
     :param max_cycles: steps per episode
+    :param n_contexts: how many contexts are drawn from (1–3)
     :param render_mode: ``None`` or ``"ansi"``
     """
 
     metadata: ClassVar[dict[str, Any]] = {"name": "coordination_game_v0", "render_modes": ["ansi"], "is_parallelizable": True}
 
-    def __init__(self, n_agents: int = 2, n_sub: int = 2, max_cycles: int = 8, render_mode: str | None = None) -> None:
+    def __init__(
+        self, n_agents: int = 2, n_sub: int = 2, max_cycles: int = 8, n_contexts: int = 3, render_mode: str | None = None
+    ) -> None:
         if n_agents < 1 or n_sub < 1 or max_cycles < 1:
             raise ValueError(f"n_agents, n_sub and max_cycles must be ≥ 1, got {n_agents}, {n_sub}, {max_cycles}.")
+        if not 1 <= n_contexts <= 3:
+            raise ValueError(f"n_contexts must be 1, 2 or 3, got {n_contexts}.")
+        self.n_contexts = n_contexts
         if render_mode not in (None, "ansi"):
             raise ValueError(f"Unknown render_mode {render_mode!r}; choose None or 'ansi'.")
         self.n_agents, self.n_sub, self.max_cycles = n_agents, n_sub, max_cycles
@@ -124,7 +132,7 @@ class CoordinationGame(ParallelEnv):
             self._rng = np.random.default_rng(seed)
         self.agents = list(self.possible_agents)
         self._t = 0
-        self._context = int(self._rng.integers(3))
+        self._context = int(self._rng.integers(self.n_contexts))
         return self._observations(), {a: {} for a in self.agents}
 
     def step(self, actions: dict[str, np.ndarray]) -> tuple[dict, dict, dict, dict, dict]:
@@ -141,7 +149,7 @@ class CoordinationGame(ParallelEnv):
             raise ValueError(f"Actions must be in {{0, 1, 2}}, got {joint.tolist()}.")
         reward = self.team_reward(joint, self._context)
         self._t += 1
-        self._context = int(self._rng.integers(3))
+        self._context = int(self._rng.integers(self.n_contexts))
         truncated = self._t >= self.max_cycles
         obs = self._observations()
         rewards = {a: reward for a in self.agents}

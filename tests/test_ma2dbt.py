@@ -227,6 +227,18 @@ def test_bad_input():
         MA2DBT("MlpPolicy", "CartPole-v1")
     with pytest.raises(TypeError, match="Box action space"):
         MA2DBT("MlpPolicy", "Pendulum-v1")
+    class UnequalTeam(gym.Env):
+        observation_space = gym.spaces.Box(-1, 1, (2, 3))
+        action_space = gym.spaces.MultiDiscrete([3, 2, 3, 3])
+
+    with pytest.raises(ValueError, match="unequal sub-action spaces"):
+        MA2DBT("MlpPolicy", UnequalTeam())
+
+    class OddTeam(UnequalTeam):
+        action_space = gym.spaces.MultiDiscrete([3, 2, 3])
+
+    with pytest.raises(ValueError, match="equal agent blocks"):
+        MA2DBT("MlpPolicy", OddTeam())
     with pytest.raises(ValueError, match="neither a policy"):
         MA2DBT("NoSuchEnv-v9")
     with pytest.raises(ValueError, match="decision_order"):

@@ -2,16 +2,19 @@
 
 What a user waits for, ``policy.predict(obs)`` (sampling, numpy in and out), for 6 agents whose composite
 action has the escort UAV's sub-actions [5, 3, 3, 7, 4, 3] (36 tokens), observation width 64, one CPU
-thread. Rows: the DeLighT and vanilla actors (split view, 36 tokens) with and without the key/value cache
-(without: the decoder re-runs over the whole prefix for every token, the reference MAT's way), and the
-MAT view (vanilla, one token per agent over the 3780-way product). Median of the repeats, with min and
-max. A second table shows how the cached DeLighT decision grows with the number of agents.
+thread. Rows: the DeLighT and vanilla actors (split view, 36 tokens) and the MAT view (vanilla, one token
+per agent over the 3780-way product); columns: the compiled path (``sb3_ma2dbt.common.fast_decode``, the
+default: the whole decision in one C call, key/value-cached), the torch path with the key/value cache
+(``sample(fast=False)``), and the torch path re-running the decoder over the whole prefix for every token
+(``use_cache=False``, the reference MAT's way). Median of the repeats, with min and max. A second table
+shows how the cached DeLighT decision grows with the number of agents.
 Goal (issue 2): ≤ 3 ms per joint decision at batch 1 with the cache; the cache ≥ 4× faster than re-decoding.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import pathlib
 import statistics
 import time
@@ -21,6 +24,7 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.utils import FloatSchedule
 
+from sb3_ma2dbt.common.fast_decode import load_library
 from sb3_ma2dbt.common.policies import TeamTransformerPolicy
 from sb3_ma2dbt.info import markdown
 
@@ -50,7 +54,7 @@ def build_policy(
 
 
 def time_decision(
-    policy: TeamTransformerPolicy, batch: int, use_cache: bool, repeats: int, calls: int
+    policy: TeamTransformerPolicy, batch: int, use_cache: bool, repeats: int, calls: int, fast: bool = False
 ) -> tuple[float, float, float]:
     """Seconds per ``predict`` call: median, min and max over ``repeats`` timings of ``calls`` calls each.
 
@@ -59,6 +63,7 @@ def time_decision(
     :param use_cache: decode with the key/value cache
     :param repeats: timed repeats
     :param calls: calls per repeat
+    :param fast: the compiled path instead of the torch path (``use_cache=False``: its re-decoding mode)
     :return: (median, min, max) seconds per call
     """
     rng = np.random.default_rng(0)
@@ -66,7 +71,10 @@ def time_decision(
 
     def call() -> None:
         with th.no_grad():
-            policy.sample(th.as_tensor(obs), use_cache=use_cache)[0].numpy()
+            if fast and not use_cache:
+                policy._fast_decision(policy, th.as_tensor(obs), False, None, redecode=True)[0].numpy()
+            else:
+                policy.sample(th.as_tensor(obs), use_cache=use_cache, fast=fast)[0].numpy()
 
     if use_cache:
         for _ in range(3):
@@ -82,6 +90,13 @@ def time_decision(
     return statistics.median(times), min(times), max(times)
 
 
+def _load() -> str:
+    """The machine's load averages, for the page (timings on a busy machine are inflated)."""
+    if not hasattr(os, "getloadavg"):
+        return "n/a"
+    return ", ".join(f"{x:.2f}" for x in os.getloadavg()) + f" on {os.cpu_count()} CPUs"
+
+
 def main(argv: list[str] | None = None) -> None:
     """Run the benchmark, print the tables and write ``docs/results/decision_time.md``.
 
@@ -92,8 +107,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--calls", type=int, default=10)
     parser.add_argument("--out", default="docs/results/decision_time.md")
     args = parser.parse_args(argv)
+    if load_library() is None:
+        raise SystemExit("the compiled decision path could not be built (no C compiler?): nothing to compare")
     th.set_num_threads(1)
     th.manual_seed(0)
+    load_start = _load()
 
     rows = []
     actors = [
@@ -104,37 +122,56 @@ def main(argv: list[str] | None = None) -> None:
     for name, block, split in actors:
         policy = build_policy(6, block, split)
         for batch in (1, 16):
+            fast = time_decision(policy, batch, True, args.repeats, args.calls * 10, fast=True)
+            fast_uncached = time_decision(policy, batch, False, args.repeats, args.calls, fast=True)
             cached = time_decision(policy, batch, True, args.repeats, args.calls)
             uncached = time_decision(policy, batch, False, args.repeats, max(1, args.calls // 3))
-            rows.append((name, policy.n_tokens, batch, cached, uncached))
+            rows.append((name, policy.n_tokens, batch, fast, fast_uncached, cached, uncached))
     scale = []
     for n_agents in (2, 4, 6, 8, 12):
         policy = build_policy(n_agents, "delight", True)
-        scale.append((n_agents, policy.n_tokens, time_decision(policy, 1, True, args.repeats, args.calls)))
+        fast = time_decision(policy, 1, True, args.repeats, args.calls * 10, fast=True)
+        scale.append((n_agents, policy.n_tokens, fast, time_decision(policy, 1, True, args.repeats, args.calls)))
 
     def ms(t: tuple[float, float, float]) -> str:
         return f"{t[0] * 1e3:.2f} ({t[1] * 1e3:.2f}–{t[2] * 1e3:.2f})"
 
     lines = [
-        "| actor | tokens | batch | cached ms | re-decoding ms | speed-up |",
+        "| actor | tokens | batch | compiled cached ms | compiled re-decoding ms | torch cached ms | torch re-decoding ms "
+        "| compiled: cache speed-up | torch: cache speed-up | compiled cached vs torch cached "
+        "| compiled cached vs torch re-decoding |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, tokens, batch, fast, fast_uncached, cached, uncached in rows:
+        lines.append(
+            f"| {name} | {tokens} | {batch} | {ms(fast)} | {ms(fast_uncached)} | {ms(cached)} | {ms(uncached)} "
+            f"| {fast_uncached[0] / fast[0]:.1f}× | {uncached[0] / cached[0]:.1f}× | {cached[0] / fast[0]:.1f}× "
+            f"| {uncached[0] / fast[0]:.1f}× |"
+        )
+    scale_lines = [
+        "| agents | tokens | compiled ms, batch 1 | compiled ms per token | torch cached ms, batch 1 | torch ms per token |",
         "|---|---|---|---|---|---|",
     ]
-    for name, tokens, batch, cached, uncached in rows:
-        lines.append(f"| {name} | {tokens} | {batch} | {ms(cached)} | {ms(uncached)} | {uncached[0] / cached[0]:.1f}× |")
-    scale_lines = ["| agents | tokens | cached DeLighT ms, batch 1 | ms per token |", "|---|---|---|---|"]
-    for n_agents, tokens, t in scale:
-        scale_lines.append(f"| {n_agents} | {tokens} | {ms(t)} | {t[0] * 1e3 / tokens:.3f} |")
+    for n_agents, tokens, fast, t in scale:
+        scale_lines.append(
+            f"| {n_agents} | {tokens} | {ms(fast)} | {fast[0] * 1e3 / tokens:.3f} | {ms(t)} | {t[0] * 1e3 / tokens:.3f} |"
+        )
     table, scale_table = "\n".join(lines), "\n".join(scale_lines)
     print(table)
     print()
     print(scale_table)
 
-    delight_b1 = rows[0][3][0] * 1e3
-    speedup = rows[0][4][0] / rows[0][3][0]
+    _, _, _, fast, fast_uncached, cached, uncached = rows[0]
+    delight_b1 = fast[0] * 1e3
+    speedup = fast_uncached[0] / fast[0]
     verdict = (
-        f"DeLighT, batch 1, cached: {delight_b1:.2f} ms per joint decision (goal ≤ 3 ms: "
-        f"{'met' if delight_b1 <= 3 else f'missed by {delight_b1 - 3:.2f} ms'}); the cache is {speedup:.1f}× faster than "
-        f"re-decoding (goal ≥ 4×: {'met' if speedup >= 4 else 'missed'}). The paper reports 87 ms per decision for MA2DBT."
+        f"DeLighT, batch 1, compiled path with the cache (the default): {delight_b1:.2f} ms per joint decision "
+        f"(goal ≤ 3 ms: {'met' if delight_b1 <= 3 else f'missed by {delight_b1 - 3:.2f} ms'}); the cache is "
+        f"{speedup:.1f}× faster than re-decoding the prefix in the same implementation (goal ≥ 4×: "
+        f"{'met' if speedup >= 4 else 'missed'}) and {uncached[0] / fast[0]:.0f}× faster than torch re-decoding. "
+        f"The torch path with the cache takes {cached[0] * 1e3:.2f} ms, only {uncached[0] / cached[0]:.1f}× faster "
+        "than torch re-decoding: in eager PyTorch the per-op overhead, not the prefix arithmetic the cache saves, "
+        "dominates. The paper reports 87 ms per decision for MA2DBT."
     )
     print()
     print(verdict)
@@ -145,8 +182,14 @@ Command: `python -m sb3_ma2dbt.benchmarks.decision_time --repeats {args.repeats}
 6 agents × sub-actions {NVEC} (36 tokens in the split view, 6 tokens over 3780 options in the MAT
 view), observation width {OBS_DIM}, d_model 64, 1 block per stack, sampling (not deterministic), one CPU thread
 (`torch.set_num_threads(1)`). Each cell: median milliseconds per call over {args.repeats} repeats of
-{args.calls} calls (re-decoding: {max(1, args.calls // 3)} calls), (min–max). Cached = key/value-cached
-incremental decoding; re-decoding = the decoder re-run over the whole prefix for every token.
+{args.calls} calls (compiled cached: {args.calls * 10} calls; torch re-decoding: {max(1, args.calls // 3)} calls),
+(min–max).
+Compiled = `sb3_ma2dbt.common.fast_decode`, the policy's default inference path: encoder, value head,
+key/value-cached decoder, heads, masks and sampling in one C call (same distribution as the torch path);
+compiled re-decoding = the same C code recomputing the whole prefix for every token (bit-identical results);
+torch cached = `sample(fast=False)`, key/value-cached incremental decoding in eager PyTorch; re-decoding =
+`sample(use_cache=False)`, the decoder re-run over the whole prefix for every token.
+Load average (1, 5, 15 min) at the start of the run: {load_start}; at the end: {_load()}.
 
 {table}
 

@@ -32,6 +32,7 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
+from sb3_ma2dbt.common.fast_decode import FastDecision
 from sb3_ma2dbt.common.transformer import Decoder, Encoder, TransformerConfig
 
 __all__ = ["DECISION_ORDERS", "TeamTransformerPolicy"]
@@ -94,6 +95,9 @@ class TeamTransformerPolicy(ActorCriticPolicy):
     :param optimizer_class: the optimizer
     :param optimizer_kwargs: its keyword arguments
     :param use_sde: must be False (SB3 passes it)
+    :param fast_decode: decide with the compiled inference path of :mod:`sb3_ma2dbt.common.fast_decode` where it
+        can run (CPU, no active dropout, a C compiler available); same distribution as the torch path, 20–45x faster
+        at batch 1 (``docs/results/decision_time.md``)
     """
 
     def __init__(
@@ -113,6 +117,7 @@ class TeamTransformerPolicy(ActorCriticPolicy):
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
         use_sde: bool = False,
+        fast_decode: bool = True,
     ) -> None:
         if use_sde:
             raise ValueError("gSDE exploration is for continuous actions; MA2DBT's actions are discrete.")
@@ -124,6 +129,8 @@ class TeamTransformerPolicy(ActorCriticPolicy):
         self.d_model, self.n_blocks, self.n_head, self.block = d_model, n_blocks, n_head, block
         self.decision_order, self.split_actions, self.dropout = decision_order, bool(split_actions), dropout
         self.transformer_kwargs = dict(transformer_kwargs or {})
+        self.fast_decode = bool(fast_decode)
+        self._fast_decision = FastDecision()
         super().__init__(
             observation_space,
             action_space,
@@ -238,6 +245,7 @@ class TeamTransformerPolicy(ActorCriticPolicy):
             split_actions=self.split_actions,
             dropout=self.dropout,
             transformer_kwargs=self.transformer_kwargs,
+            fast_decode=self.fast_decode,
         )
         return data
 
@@ -345,6 +353,7 @@ class TeamTransformerPolicy(ActorCriticPolicy):
         deterministic: bool = False,
         action_masks: th.Tensor | None = None,
         use_cache: bool = True,
+        fast: bool | None = None,
     ) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
         """Autoregressive decoding: with the key/value cache, one decoder step per token.
 
@@ -353,8 +362,15 @@ class TeamTransformerPolicy(ActorCriticPolicy):
         :param action_masks: ``(B, n * sum(nvec_agent))`` or None
         :param use_cache: False re-runs the decoder over the whole prefix for every token (MAT's way;
             for benchmarks and tests)
+        :param fast: use the compiled path (:mod:`~sb3_ma2dbt.common.fast_decode`: same distribution, sampled with
+            one ``torch.rand`` draw per decision) where it can run; None: the policy's ``fast_decode``. Only with
+            ``use_cache``; never while dropout is active
         :return: flat env actions ``(B, n * d)``, values ``(B, n)``, per-token log_prob ``(B, L)``
         """
+        if use_cache and (self.fast_decode if fast is None else fast) and not (self.training and self.dropout > 0):
+            out = self._fast_decision.decide(self, obs, deterministic, action_masks)
+            if out is not None:
+                return out
         batch = obs.shape[0]
         rep, values = self.encode(obs)
         pos = self.token_pos_embed + self.rep_proj(rep)[:, self.tok_agent]  # (B, L, d_model), fixed per decision
@@ -391,6 +407,15 @@ class TeamTransformerPolicy(ActorCriticPolicy):
                 x = F.embedding(choice + lo, emb) + pos_t[t + 1]  # (B, 1, d_model): the next token's input
         tokens, log_prob = th.cat(choices, dim=1), th.cat(log_probs, dim=1)  # (B, L)
         return self.tokens_to_actions(tokens), values, log_prob
+
+    def invalidate_fast_decode(self) -> None:
+        """Make the compiled path repack the parameters before its next decision.
+
+        Needed only after writing into a parameter through ``p.data`` in place (``p.data.copy_(...)``), which
+        PyTorch hides from the version counters the compiled path watches; optimizer steps, ``load_state_dict``
+        and in-place updates of the parameters themselves are detected.
+        """
+        self._fast_decision.invalidate()
 
     # ------------------------------------------------------------------ the SB3 policy API
     def _check_obs(self, obs: th.Tensor) -> None:
