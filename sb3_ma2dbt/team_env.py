@@ -19,9 +19,10 @@ info               ``agent_rewards`` (n,), ``alive`` (n,), ``action_masks`` (fla
                    example ``episode_metrics`` or ``executed_steps``)
 =================  ===============================================================================
 
-Death masking: an agent that has left ``env.agents`` (or reports ``info["alive"] == 0``) keeps its row:
+Death masking: an agent that has terminated or left ``env.agents`` (or reports ``info["alive"] == 0``) keeps its row:
 a zero observation, alive flag 0, its actions are ignored, and :meth:`TeamEnv.action_masks` allows only
-option 0 for each of its sub-actions, so its tokens carry no gradient.
+option 0 for each of its sub-actions, so its tokens carry no gradient. An agent cut by a time limit keeps its
+real final observation (the learner bootstraps from it).
 
 SuperSuit is not used here on purpose: its ``MarkovVectorEnv`` (``pettingzoo_env_to_vec_env_v1``) stacks
 agents the same way but resets itself when every agent is done and never sets truncation flags
@@ -169,8 +170,12 @@ class TeamEnv(gym.Env):
             raise ValueError(f"The env returned NaN or infinite observations for agents {bad}.")
         return out
 
-    def _update_alive_and_masks(self, infos: dict[str, dict[str, Any]]) -> None:
-        live = set(self.par_env.agents)
+    def _update_alive_and_masks(self, infos: dict[str, dict[str, Any]], live: set[str]) -> None:
+        """Alive flags and masks for the current observation.
+
+        :param infos: the per-agent infos of this step
+        :param live: the agents whose observation is real (at a time limit, the truncated agents still are)
+        """
         size = int(self.nvec_agent.sum())
         masks = np.ones(size * self.n_agents, dtype=bool)
         for i, agent in enumerate(self.possible_agents):
@@ -221,7 +226,7 @@ class TeamEnv(gym.Env):
         """
         super().reset(seed=seed)
         obs, infos = self.par_env.reset(seed=seed, options=options)
-        self._update_alive_and_masks(infos)
+        self._update_alive_and_masks(infos, set(self.par_env.agents))
         return self._stack_obs(obs), self._team_info(infos, np.zeros(self.n_agents, dtype=np.float32))
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
@@ -262,8 +267,10 @@ class TeamEnv(gym.Env):
             reward = float(np.mean(received)) if self.reward_mode == "mean" else float(np.sum(received))
         else:
             reward = 0.0
-        self._update_alive_and_masks(infos)
         stepped = list(actions)
+        # Agents that terminated are dead from now on; agents cut by a time limit keep their real final
+        # observation, which the learner bootstraps from.
+        self._update_alive_and_masks(infos, {a for a in stepped if not terminations.get(a, False)})
         all_done = all(bool(terminations.get(a, False)) or bool(truncations.get(a, False)) for a in stepped)
         all_done = all_done or not self.par_env.agents
         truncated = all_done and any(bool(truncations.get(a, False)) for a in stepped)

@@ -79,13 +79,14 @@ def test_rollout_and_teacher_forced_log_probs_agree(variant):
     model = _model(env=gym.make("CoordinationGame-v0", n_agents=3, n_sub=3), **variant)
     policy = model.policy
     generator = np.random.default_rng(0)
+    model.observation_space.seed(0)
     obs = th.as_tensor(np.stack([model.observation_space.sample() for _ in range(5)]))
     for masks in (None, _random_masks(policy, 5, generator)):
         actions, values, log_prob = policy.sample(obs, action_masks=masks)
         values_tf, log_prob_tf, entropy = policy.evaluate_actions(obs, actions, masks)
         assert log_prob.shape == (5, policy.n_tokens)
         th.testing.assert_close(log_prob_tf, log_prob, atol=1e-5, rtol=0)
-        th.testing.assert_close(values_tf, values, atol=1e-6, rtol=0)
+        th.testing.assert_close(values_tf, values, atol=1e-5, rtol=0)  # the rollout may run the compiled path
         assert th.isfinite(entropy).all() and (entropy >= -1e-6).all()
         if masks is not None:  # sampled actions are valid options
             flat = masks.numpy()

@@ -87,6 +87,13 @@ def test_truncation_is_flagged_for_bootstrapping():
     _, _, terminated, truncated, _ = env.step(env.action_space.sample())
     # a1 terminated at step 2 but a2 was cut by the horizon
     assert truncated and not terminated
+    # The truncated agent keeps its real final observation (for bootstrapping); the terminated ones are zero.
+    env = TeamEnv(DyingEnv(n_agents=3, horizon=2))
+    env.reset()
+    env.step(np.zeros(6, dtype=np.int64))
+    obs, _, _, truncated, info = env.step(np.zeros(6, dtype=np.int64))
+    assert truncated and info["alive"].tolist() == [0, 0, 1]
+    assert obs[2].tolist() == [2.0, 2.0] and not obs[:2].any()
     venv = make_vec_env(lambda: TeamEnv(DyingEnv(n_agents=3, horizon=2)), n_envs=1)
     venv.reset()
     venv.step(np.zeros((1, 6), dtype=np.int64))

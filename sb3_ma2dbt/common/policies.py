@@ -41,25 +41,28 @@ DECISION_ORDERS = ("agent", "action")
 _MASKED_LOGIT = -1e8  # exp() underflows to exactly 0 in float32, and 0 · (−1e8) stays finite in the entropy
 
 
-def team_spaces(observation_space: spaces.Space, action_space: spaces.Space) -> tuple[int, int, np.ndarray]:
+def team_spaces(
+    observation_space: spaces.Space, action_space: spaces.Space, algorithm: str = "MA2DBT"
+) -> tuple[int, int, np.ndarray]:
     """Check that the spaces are a team view and return (n_agents, obs_dim, per-agent sub-action sizes).
 
     :param observation_space: expected ``Box(n_agents, obs_dim)``
     :param action_space: expected ``MultiDiscrete`` of n equal agent blocks
+    :param algorithm: the algorithm named in the error messages
     :return: ``(n_agents, obs_dim, nvec_agent)``
     """
     if isinstance(action_space, spaces.Box):
         raise TypeError(
-            "MA2DBT needs discrete sub-actions (a MultiDiscrete team action); got a Box action space. "
+            f"{algorithm} needs discrete sub-actions (a MultiDiscrete team action); got a Box action space. "
             "Discretise continuous controls, or use an algorithm for continuous actions."
         )
     if not isinstance(observation_space, spaces.Box) or len(observation_space.shape) != 2:
         raise TypeError(
-            f"MA2DBT needs a team view: observation Box(n_agents, obs_dim), got {observation_space}. "
+            f"{algorithm} needs a team view: observation Box(n_agents, obs_dim), got {observation_space}. "
             "Wrap a PettingZoo ParallelEnv with sb3_ma2dbt.TeamEnv (registered env ids already are)."
         )
     if not isinstance(action_space, (spaces.MultiDiscrete, spaces.Discrete)):
-        raise TypeError(f"MA2DBT needs a MultiDiscrete team action space, got {type(action_space).__name__}.")
+        raise TypeError(f"{algorithm} needs a MultiDiscrete team action space, got {type(action_space).__name__}.")
     n_agents, obs_dim = (int(s) for s in observation_space.shape)
     nvec = np.array([action_space.n]) if isinstance(action_space, spaces.Discrete) else np.asarray(action_space.nvec)
     if nvec.ndim != 1 or len(nvec) % n_agents != 0:
@@ -70,7 +73,7 @@ def team_spaces(observation_space: spaces.Space, action_space: spaces.Space) -> 
     nvec_agent = nvec.reshape(n_agents, -1)
     if not np.all(nvec_agent == nvec_agent[0]):
         raise ValueError(
-            f"Agents have unequal sub-action spaces {nvec_agent.tolist()}; MA2DBT needs agents that share spaces."
+            f"Agents have unequal sub-action spaces {nvec_agent.tolist()}; {algorithm} needs agents that share spaces."
         )
     return n_agents, obs_dim, nvec_agent[0].astype(np.int64)
 

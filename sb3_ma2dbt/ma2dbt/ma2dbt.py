@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import json
-import zipfile
 from typing import Any, ClassVar, TypeVar
 
 import gymnasium as gym
@@ -29,6 +27,7 @@ from sb3_ma2dbt.common.baselines import (
 from sb3_ma2dbt.common.buffers import TeamRolloutBuffer
 from sb3_ma2dbt.common.critic import TokenQCritic
 from sb3_ma2dbt.common.policies import TeamTransformerPolicy, team_spaces
+from sb3_ma2dbt.common.save_util import check_saved_algorithm
 from sb3_ma2dbt.ma2dbt.policies import MlpPolicy
 
 __all__ = ["DEFAULT_TOTAL_TIMESTEPS", "MA2DBT"]
@@ -39,27 +38,6 @@ SelfMA2DBT = TypeVar("SelfMA2DBT", bound="MA2DBT")
 DEFAULT_TOTAL_TIMESTEPS = 100_000
 
 _VALUE_LOSSES = ("huber", "mse")
-
-
-def _saved_algorithm(path: Any) -> str | None:
-    """The algorithm class recorded in an SB3 zip (None when the zip records none).
-
-    :param path: path or file-like object of the zip
-    :return: ``"module.ClassName"`` or a description of the saving algorithm's policy, or None
-    """
-    try:
-        with zipfile.ZipFile(path) as archive:
-            data = json.loads(archive.read("data").decode())
-    except (KeyError, OSError, zipfile.BadZipFile, ValueError):
-        return None
-    finally:
-        if hasattr(path, "seek"):
-            path.seek(0)
-    if "algorithm_class" in data:
-        return str(data["algorithm_class"])
-    policy = data.get("policy_class", {})
-    module = policy.get("__module__", "?") if isinstance(policy, dict) else "?"
-    return f"another algorithm (its policy class comes from {module})"
 
 
 class MA2DBT(OnPolicyAlgorithm):
@@ -624,13 +602,7 @@ class MA2DBT(OnPolicyAlgorithm):
         :param kwargs: attributes to overwrite on the loaded model
         :return: the model
         """
-        saved = _saved_algorithm(_as_zip_path(path))
-        expected = f"{cls.__module__}.{cls.__qualname__}"
-        if saved != expected:
-            raise ValueError(
-                f"{path!s} was saved by {saved or 'an unknown program (no SB3 zip data)'}, not by {expected}; "
-                f"load it with that algorithm's class."
-            )
+        check_saved_algorithm(cls, path)
         model = super().load(
             path,
             env=env,
@@ -641,14 +613,3 @@ class MA2DBT(OnPolicyAlgorithm):
             **kwargs,
         )
         return model  # type: ignore[return-value]
-
-
-def _as_zip_path(path: Any) -> Any:
-    """SB3 appends ``.zip`` to a path without a suffix; do the same when peeking into it."""
-    import pathlib
-
-    if isinstance(path, (str, pathlib.Path)):
-        p = pathlib.Path(path)
-        if not p.exists() and p.with_suffix(".zip").exists():
-            return p.with_suffix(".zip")
-    return path

@@ -1,0 +1,82 @@
+"""Refusing a zip saved by another algorithm (loading it would silently run the wrong algorithm).
+
+Every algorithm of this package stores ``algorithm_class`` (``"module.ClassName"``) in its zip's data;
+``load`` compares it with the loading class first (``../shared/specs/sb3-integration.md``, "SB3
+extension points").
+"""
+
+from __future__ import annotations
+
+import json
+import pathlib
+import zipfile
+from typing import Any
+
+
+__all__ = ["as_zip_path", "check_saved_algorithm", "saved_algorithm", "saved_value"]
+
+
+def saved_algorithm(path: Any) -> str | None:
+    """The algorithm class recorded in an SB3 zip (None when the zip records none).
+
+    :param path: path or file-like object of the zip
+    :return: ``"module.ClassName"`` or a description of the saving algorithm's policy, or None
+    """
+    try:
+        with zipfile.ZipFile(path) as archive:
+            data = json.loads(archive.read("data").decode())
+    except (KeyError, OSError, zipfile.BadZipFile, ValueError):
+        return None
+    finally:
+        if hasattr(path, "seek"):
+            path.seek(0)
+    if "algorithm_class" in data:
+        return str(data["algorithm_class"])
+    policy = data.get("policy_class", {})
+    module = policy.get("__module__", "?") if isinstance(policy, dict) else "?"
+    return f"another algorithm (its policy class comes from {module})"
+
+
+def as_zip_path(path: Any) -> Any:
+    """SB3 appends ``.zip`` to a path without a suffix; do the same when peeking into it."""
+    if isinstance(path, (str, pathlib.Path)):
+        p = pathlib.Path(path)
+        if not p.exists() and p.with_suffix(".zip").exists():
+            return p.with_suffix(".zip")
+    return path
+
+
+def check_saved_algorithm(cls: type, path: Any) -> None:
+    """Raise a ValueError unless the zip at ``path`` was saved by ``cls``.
+
+    :param cls: the loading algorithm class
+    :param path: the zip (path or file-like)
+    """
+    saved = saved_algorithm(as_zip_path(path))
+    expected = f"{cls.__module__}.{cls.__qualname__}"
+    if saved != expected:
+        raise ValueError(
+            f"{path!s} was saved by {saved or 'an unknown program (no SB3 zip data)'}, not by {expected}; "
+            "load it with that algorithm's class."
+        )
+
+
+def saved_value(path: Any, key: str, default: Any) -> Any:
+    """A JSON-stored attribute of an SB3 zip (``default`` when it is absent or not plain JSON).
+
+    :param path: the zip (path or file-like)
+    :param key: the attribute's name
+    :param default: the value when the zip has none
+    :return: the saved value
+    """
+    zip_path = as_zip_path(path)
+    try:
+        with zipfile.ZipFile(zip_path) as archive:
+            data = json.loads(archive.read("data").decode())
+    except (KeyError, OSError, zipfile.BadZipFile, ValueError):
+        return default
+    finally:
+        if hasattr(zip_path, "seek"):
+            zip_path.seek(0)
+    value = data.get(key, default)
+    return default if isinstance(value, dict) and ":serialized:" in value else value
