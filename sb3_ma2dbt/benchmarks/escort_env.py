@@ -1,0 +1,252 @@
+"""``python -m sb3_ma2dbt.benchmarks.escort_env``: EscortEnv speed and the scripted policy's metrics.
+
+Speed: team-steps per second of ``env.step`` with random actions (drawn before the clock
+starts), on one core: the ParallelEnv alone over 1, 3, 6 and 12 UAVs, and 16 copies of the
+team view (``gymnasium.make("EscortEnv-v0")``) in SB3's ``DummyVecEnv`` (team-steps = 16 x vec
+steps). Median of the repeats, with min and max. Goal (issue 4): >= 5,000 team-steps/s for one
+6-UAV env.
+
+Scripted policy: :class:`envs.escort.ScriptedPolicy` on ``--seeds`` evaluation seeds (from
+``--first-seed``, never used to tune it), every metric's mean, standard deviation and 95%
+bootstrap interval of the mean. Both tables are printed and written to
+``docs/results/escort_env.md`` with the command, the machine and the date.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import pathlib
+import statistics
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from sb3_ma2dbt.info import markdown
+
+
+def time_parallel(n_agents: int, steps: int, repeats: int, seed: int = 0) -> tuple[float, float, float]:
+    """Team-steps per second of the ParallelEnv's ``step`` with random actions.
+
+    :param n_agents: number of UAVs
+    :param steps: steps per timed repeat
+    :param repeats: timed repeats (after one warm-up)
+    :param seed: seed of the env and of the actions
+    :return: median, min and max steps per second
+    """
+    from envs.escort import parallel_env
+
+    env = parallel_env(n_agents=n_agents)
+    rng = np.random.default_rng(seed)
+    actions = rng.integers(0, env.nvec, size=(steps, n_agents, len(env.nvec)))
+    names = env.possible_agents
+    batches = [[dict(zip(names, actions[t])) for t in range(steps)] for _ in range(repeats + 1)]
+    rates = []
+    env.reset(seed=seed)
+    for r, batch in enumerate(batches):
+        start = time.perf_counter()
+        for act in batch:
+            if not env.agents:
+                env.reset()
+            env.step(act)
+        elapsed = time.perf_counter() - start
+        if r:  # the first pass warms up
+            rates.append(steps / elapsed)
+    return statistics.median(rates), min(rates), max(rates)
+
+
+def time_vec(n_envs: int, steps: int, repeats: int, seed: int = 0) -> tuple[float, float, float]:
+    """Team-steps per second of ``n_envs`` team views in SB3's ``DummyVecEnv`` with random actions.
+
+    :param n_envs: number of env copies
+    :param steps: vec steps per timed repeat
+    :param repeats: timed repeats (after one warm-up)
+    :param seed: seed of the envs and of the actions
+    :return: median, min and max team-steps per second (``n_envs`` per vec step)
+    """
+    import gymnasium
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    import envs  # noqa: F401 - registers EscortEnv-v0
+
+    vec = DummyVecEnv([lambda: gymnasium.make("EscortEnv-v0") for _ in range(n_envs)])
+    vec.seed(seed)
+    vec.reset()
+    nvec = vec.action_space.nvec
+    rng = np.random.default_rng(seed)
+    rates = []
+    for r in range(repeats + 1):
+        actions = rng.integers(0, nvec, size=(steps, n_envs, len(nvec)))
+        start = time.perf_counter()
+        for t in range(steps):
+            vec.step(actions[t])
+        elapsed = time.perf_counter() - start
+        if r:
+            rates.append(n_envs * steps / elapsed)
+    vec.close()
+    return statistics.median(rates), min(rates), max(rates)
+
+
+def scripted_metrics(seeds: list[int]) -> dict[str, list[float]]:
+    """Episode metrics of the scripted policy on each seed.
+
+    :param seeds: evaluation seeds
+    :return: metric name -> one value per seed
+    """
+    from envs.escort import ScriptedPolicy, parallel_env, run_episode
+
+    env = parallel_env()
+    policy = ScriptedPolicy(env)
+    rows = [run_episode(env, policy, s) for s in seeds]
+    return {k: [row[k] for row in rows] for k in rows[0]}
+
+
+def bootstrap_ci(values: list[float], rng: np.random.Generator, n: int = 10_000) -> tuple[float, float]:
+    """95% percentile-bootstrap interval of the mean.
+
+    :param values: the sample
+    :param rng: random generator
+    :param n: bootstrap resamples
+    :return: (low, high)
+    """
+    x = np.asarray(values, dtype=np.float64)
+    means = x[rng.integers(0, len(x), size=(n, len(x)))].mean(axis=1)
+    return float(np.percentile(means, 2.5)), float(np.percentile(means, 97.5))
+
+
+def small_op_microseconds(repeats: int = 5, calls: int = 100_000) -> float:
+    """Median cost of one tiny numpy operation (``a * 2.0`` on a 7 x 8 array), a yardstick of the machine.
+
+    :param repeats: timed repeats
+    :param calls: operations per repeat
+    :return: microseconds per operation
+    """
+    a = np.zeros((7, 8))
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        for _ in range(calls):
+            a * 2.0
+        times.append((time.perf_counter() - start) / calls * 1e6)
+    return statistics.median(times)
+
+
+def lscpu() -> str:
+    """The machine as ``lscpu`` describes it (model, cores, caches), or a note when it is missing."""
+    try:
+        out = subprocess.run(["lscpu"], capture_output=True, text=True, check=True).stdout
+    except (OSError, subprocess.CalledProcessError):
+        return "lscpu not available"
+    keep = ("Architecture", "Model name", "CPU(s)", "Thread(s) per core", "Core(s) per socket", "L2 cache", "L3 cache")
+    return "\n".join(line for line in out.splitlines() if line.split(":")[0].strip() in keep)
+
+
+def main(argv: list[str] | None = None) -> str:
+    """Run the benchmark, print the tables and write the results page.
+
+    :param argv: command-line arguments (default: ``sys.argv[1:]``)
+    :return: the page's Markdown
+    """
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--steps", type=int, default=3000, help="steps per timed repeat (one env)")
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--vec-steps", type=int, default=300, help="vec steps per timed repeat (16 envs)")
+    parser.add_argument("--seeds", type=int, default=100, help="evaluation seeds of the scripted policy (0: skip)")
+    parser.add_argument("--first-seed", type=int, default=10_000)
+    parser.add_argument("--out", default="docs/results/escort_env.md")
+    args = parser.parse_args(argv)
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except ImportError:
+        pass
+
+    load_before = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    op_us = small_op_microseconds()
+    speed_rows = []
+    six = 0.0
+    for n in (1, 3, 6, 12):
+        med, lo, hi = time_parallel(n, args.steps, args.repeats)
+        six = med if n == 6 else six
+        speed_rows.append(f"| ParallelEnv, {n} UAV{'s' if n > 1 else ''} | 1 | {med:,.0f} | {lo:,.0f} | {hi:,.0f} |")
+        print(speed_rows[-1], flush=True)
+    med, lo, hi = time_vec(16, args.vec_steps, args.repeats)
+    speed_rows.append(f"| `EscortEnv-v0` team view in DummyVecEnv, 6 UAVs | 16 | {med:,.0f} | {lo:,.0f} | {hi:,.0f} |")
+    print(speed_rows[-1], flush=True)
+    load_after = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"numpy small-op cost {op_us:.2f} us; 1-min load average {load_before:.1f} before, {load_after:.1f} after")
+
+    scripted = ""
+    if args.seeds:
+        seeds = list(range(args.first_seed, args.first_seed + args.seeds))
+        started = time.perf_counter()
+        metrics = scripted_metrics(seeds)
+        wall = time.perf_counter() - started
+        rng = np.random.default_rng(0)
+        rows = []
+        for key, values in metrics.items():
+            lo_ci, hi_ci = bootstrap_ci(values, rng)
+            rows.append(f"| {key} | {np.mean(values):.3f} | {np.std(values, ddof=1):.3f} | [{lo_ci:.3f}, {hi_ci:.3f}] |")
+        table = "\n".join(["| metric | mean | std | 95% CI of the mean |", "|---|---|---|---|", *rows])
+        print(table)
+        scripted = f"""
+## Scripted policy (`envs.escort.ScriptedPolicy`)
+
+{args.seeds} evaluation seeds {seeds[0]}-{seeds[-1]} (the policy was tuned on seeds 1000-1029 only), default
+scenario (`level="full"`, `variant="paper"`, 6 UAVs, 1000-step episodes); {wall:.0f} s wall time.
+Metrics as defined in the env's module docstring; `success` is the share of episodes in which
+the bomber released. The paper's Table 1 (MA2DBT: 5.8/7 located, scout efficiency 5.6%,
+jamming efficiency 13%, access 2.8 s) and thesis Table 6-2 (success 34.8%) are on the paper's
+own scenario, a different scale.
+
+{table}
+"""
+    if six >= 5000:
+        verdict = f"The goal is met: {six:,.0f} team-steps/s for one 6-UAV env."
+    else:
+        verdict = (
+            f"**The goal is not met here: {six:,.0f} team-steps/s for one 6-UAV env** "
+            f"({six / 5000:.0%} of 5,000), measured under the load above; at the same operation count the goal needs "
+            f"a tiny numpy operation to cost about {op_us * six / 5000:.2f} us."
+        )
+    command = "python -m sb3_ma2dbt.benchmarks.escort_env " + " ".join(argv if argv is not None else sys.argv[1:])
+    page = f"""# EscortEnv: speed and the scripted reference
+
+Command: `{command.strip()}`
+
+## Speed (random actions, one core)
+
+Team-steps per second of `step` (one team-step = one joint action of all UAVs), median of
+{args.repeats} repeats of {args.steps} steps (one env) or {args.vec_steps} vec steps (16 envs), after a warm-up.
+Goal: >= 5,000 team-steps/s for one 6-UAV env.
+
+| env | copies | team-steps/s (median) | min | max |
+|---|---|---|---|---|
+{chr(10).join(speed_rows)}
+
+Yardsticks of the moment: one tiny numpy operation (`a * 2.0`, 7 x 8) cost {op_us:.2f} us; the 1-minute
+load average was {load_before:.1f} before and {load_after:.1f} after the timings (on {os.cpu_count()} cores shared with
+other jobs). A step is about a hundred such vectorised operations (over agents x radars x
+jammers, no Python loop over pairs), so its rate scales with that cost.
+{verdict}
+{scripted}
+## Machine
+
+```
+{lscpu()}
+```
+
+{markdown()}
+"""
+    out = pathlib.Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(page)
+    print(f"wrote {out}")
+    return page
+
+
+if __name__ == "__main__":
+    main()
