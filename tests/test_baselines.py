@@ -220,6 +220,16 @@ def test_every_baseline_and_order_trains(baseline, order):
         assert np.isfinite(model.rollout_buffer.critic_targets).all()
 
 
+def test_critic_baselines_under_vec_normalize():
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    venv = VecNormalize(make_vec_env("CoordinationGame-v0", n_envs=2, seed=0), norm_obs=False)
+    model = MA2DBT("MlpPolicy", venv, baseline="counterfactual", policy_kwargs=SMALL, seed=0, **FAST)
+    model.learn(64)
+    assert model.rollout_buffer.states.reshape(-1, 3).sum(1).min() == 1.0  # real one-hot states, never zeros
+
+
 def test_critic_logs_and_falls_back_to_the_joint_observation(tmp_path):
     class NoState(DyingEnv):
         state = None  # no state(): the critic sees the joint observation

@@ -14,7 +14,7 @@ from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.utils import FloatSchedule, explained_variance, obs_as_tensor, polyak_update
-from stable_baselines3.common.vec_env import VecEnv
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from sb3_ma2dbt.common.baselines import (
     BASELINES,
@@ -277,9 +277,17 @@ class MA2DBT(OnPolicyAlgorithm):
             states.append(np.asarray(info["state"], dtype=np.float32).reshape(-1))
         return np.stack(states)
 
+    @staticmethod
+    def _reset_infos(env: VecEnv) -> list[dict[str, Any]] | None:
+        """The infos of the envs' latest resets, from the innermost VecEnv (wrappers such as VecNormalize keep
+        a ``reset_infos`` of their own that is never filled)."""
+        while isinstance(env, VecEnvWrapper):
+            env = env.venv
+        return getattr(env, "reset_infos", None)
+
     def _current_infos(self, env: VecEnv, infos: list[dict[str, Any]], dones: np.ndarray) -> list[dict[str, Any]]:
         """The infos of the current observations: after an automatic reset they are the reset's infos."""
-        reset_infos = getattr(env, "reset_infos", None)
+        reset_infos = self._reset_infos(env)
         return [
             reset_infos[i] if done and reset_infos is not None else info for i, (info, done) in enumerate(zip(infos, dones))
         ]
@@ -288,7 +296,7 @@ class MA2DBT(OnPolicyAlgorithm):
         before = self._last_obs
         result = super()._setup_learn(*args, **kwargs)
         if self.uses_critic and (self._last_obs is not before or getattr(self, "_last_states", None) is None):
-            reset_infos = getattr(self.env, "reset_infos", None)
+            reset_infos = self._reset_infos(self.env)  # type: ignore[arg-type]
             self._last_states = self._states_from_infos(self._last_obs, reset_infos)  # type: ignore[arg-type]
         return result
 
