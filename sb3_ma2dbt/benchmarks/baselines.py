@@ -1,0 +1,223 @@
+"""``python -m sb3_ma2dbt.benchmarks.baselines``: every algorithm on Go Together and Fire Fighter at one budget.
+
+Rows: MA2DBT (its defaults), MAT (``MA2DBT`` with vanilla blocks and one token per agent over the product of
+its sub-actions, the MAT preset), MAPPO, IPPO (SB3's PPO over SuperSuit, MAPPO's PPO settings) and
+MADDPG (openai/maddpg's settings with its learning start and update period scaled to the budget), plus the
+uniformly random policy. Each algorithm trains ``--seeds`` runs of ``--budget`` team-steps (env
+transitions of the whole team; IPPO's agent-step counter runs ``n_agents`` times faster for the same
+transitions), one env, one CPU thread. Each trained model is then evaluated on ``--eval-episodes``
+episodes of the team view reset with the fixed evaluation seeds 10 000, 10 001, … (never used in
+training), stochastic actions (every policy samples as it did in training), torch seeded per episode.
+The table gives the mean over seeds of each run's mean evaluation return, ± the standard deviation over
+seeds, and a 95 % t interval of the mean. Hyperparameters are fixed below, not tuned on these seeds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import pathlib
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+from scipy import stats
+
+import envs  # noqa: F401  (registers the env ids)
+from sb3_ma2dbt.info import markdown
+from sb3_ma2dbt.ippo import IPPO
+from sb3_ma2dbt.ma2dbt import MA2DBT
+from sb3_ma2dbt.maddpg import MADDPG
+from sb3_ma2dbt.mappo import MAPPO
+
+ENV_IDS = ("GoTogether-v0", "FireFighter-v0")
+EVAL_SEED = 10_000
+
+#: The PPO settings shared by MA2DBT, MAT, MAPPO and IPPO (per rollout: 256 team-steps, one minibatch).
+PPO_COMMON: dict[str, Any] = {"n_steps": 256, "n_epochs": 10, "learning_rate": 5e-4, "ent_coef": 0.01, "gamma": 0.99}
+
+
+def build(algo: str, env_id: str, seed: int, budget: int) -> Any:
+    """A fresh model of one algorithm on one env.
+
+    :param algo: ``MA2DBT``, ``MAT``, ``MAPPO``, ``IPPO`` or ``MADDPG``
+    :param env_id: a registered id
+    :param seed: the training seed
+    :param budget: team-steps of training (MADDPG's learning start and update period scale with it)
+    :return: the model
+    """
+    if algo == "MA2DBT":
+        return MA2DBT("MlpPolicy", env_id, batch_size=256, seed=seed, device="cpu", **PPO_COMMON)
+    if algo == "MAT":
+        mat_policy = {"block": "vanilla", "split_actions": False}
+        return MA2DBT("MlpPolicy", env_id, batch_size=256, policy_kwargs=mat_policy, seed=seed, device="cpu", **PPO_COMMON)
+    if algo == "MAPPO":
+        return MAPPO("MlpPolicy", env_id, batch_size=256, seed=seed, device="cpu", **PPO_COMMON)
+    if algo == "IPPO":
+        n_agents = gym.make(env_id).unwrapped.n_agents  # type: ignore[attr-defined]
+        return IPPO(env_id, n_copies=1, batch_size=256 * n_agents, seed=seed, device="cpu", **PPO_COMMON)
+    if algo == "MADDPG":
+        return MADDPG(
+            "MlpPolicy",
+            env_id,
+            learning_starts=max(budget // 20, 256),
+            train_freq=10,
+            batch_size=256,
+            seed=seed,
+            device="cpu",
+        )
+    raise ValueError(f"Unknown algorithm {algo!r}.")
+
+
+def evaluate(act: Callable[[np.ndarray, np.ndarray | None], np.ndarray], env_id: str, episodes: int) -> float:
+    """Mean return over ``episodes`` episodes with the fixed evaluation seeds.
+
+    :param act: ``act(observation, action_masks) -> flat joint action``
+    :param env_id: a registered id
+    :param episodes: evaluation episodes
+    :return: the mean return
+    """
+    env = gym.make(env_id)
+    team = env.unwrapped
+    returns = []
+    for k in range(episodes):
+        th.manual_seed(EVAL_SEED + k)
+        obs, _ = env.reset(seed=EVAL_SEED + k)
+        total, done = 0.0, False
+        while not done:
+            masks = team.action_masks() if team.provides_action_masks else None  # type: ignore[attr-defined]
+            obs, reward, terminated, truncated, _ = env.step(act(obs, masks))
+            total += float(reward)
+            done = terminated or truncated
+        returns.append(total)
+    return float(np.mean(returns))
+
+
+def policy_actor(model: Any) -> Callable[[np.ndarray, np.ndarray | None], np.ndarray]:
+    """The stochastic action function of a trained model on the team view.
+
+    :param model: a trained model
+    :return: ``act(observation, action_masks)``
+    """
+    if isinstance(model, IPPO):
+        return lambda obs, masks: model.predict(obs[None], deterministic=False)[0][0]
+    return lambda obs, masks: model.predict(obs, deterministic=False, action_masks=masks)[0]
+
+
+def random_actor(env_id: str, seed: int) -> Callable[[np.ndarray, np.ndarray | None], np.ndarray]:
+    """The uniformly random policy.
+
+    :param env_id: a registered id
+    :param seed: its generator's seed
+    :return: ``act(observation, action_masks)``
+    """
+    space = gym.make(env_id).action_space
+    space.seed(seed)
+    return lambda obs, masks: space.sample()
+
+
+def interval(values: list[float]) -> tuple[float, float, float]:
+    """Mean, standard deviation and the half-width of a 95 % t interval.
+
+    :param values: one value per seed
+    :return: (mean, std, half-width)
+    """
+    mean = float(np.mean(values))
+    if len(values) < 2:
+        return mean, 0.0, float("nan")
+    std = float(np.std(values, ddof=1))
+    return mean, std, float(stats.t.ppf(0.975, len(values) - 1) * std / np.sqrt(len(values)))
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Train and evaluate every algorithm, print the table and write ``docs/results/baselines.md``.
+
+    :param argv: command-line arguments (None: ``sys.argv``)
+    """
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--budget", type=int, default=6_144, help="team-steps of training per run")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--eval-episodes", type=int, default=10)
+    parser.add_argument("--algos", nargs="+", default=["MA2DBT", "MAT", "MAPPO", "IPPO", "MADDPG"])
+    parser.add_argument("--envs", nargs="+", default=list(ENV_IDS))
+    parser.add_argument("--out", default="docs/results/baselines.md")
+    args = parser.parse_args(argv)
+    th.set_num_threads(1)
+    began = time.perf_counter()
+
+    results: dict[tuple[str, str], list[float]] = {}
+    seconds: dict[tuple[str, str], list[float]] = {}
+    for env_id in args.envs:
+        results[("random", env_id)] = [evaluate(random_actor(env_id, seed), env_id, args.eval_episodes) for seed in args.seeds]
+        n_agents = gym.make(env_id).unwrapped.n_agents  # type: ignore[attr-defined]
+        for algo in args.algos:
+            for seed in args.seeds:
+                start = time.perf_counter()
+                model = build(algo, env_id, seed, args.budget)
+                model.learn(args.budget * (n_agents if algo == "IPPO" else 1))
+                seconds.setdefault((algo, env_id), []).append(time.perf_counter() - start)
+                score = evaluate(policy_actor(model), env_id, args.eval_episodes)
+                results.setdefault((algo, env_id), []).append(score)
+                print(f"{env_id:16s} {algo:7s} seed {seed}: {score:9.2f}  ({seconds[(algo, env_id)][-1]:.0f} s)", flush=True)
+                model.env.close()
+
+    header = "| algorithm | " + " | ".join(args.envs) + " | train time per run (s) |"
+    rows = [header, "|" + "---|" * (len(args.envs) + 2)]
+    for algo in ["random", *args.algos]:
+        cells = []
+        for env_id in args.envs:
+            mean, std, half = interval(results[(algo, env_id)])
+            per_seed = ", ".join(f"{v:.1f}" for v in results[(algo, env_id)])
+            cells.append(f"{mean:.1f} ± {std:.1f} (95 % CI ± {half:.1f}; seeds: {per_seed})")
+        times = [t for env_id in args.envs for t in seconds.get((algo, env_id), [])]
+        cells.append(f"{statistics.median(times):.0f}" if times else "—")
+        rows.append(f"| {algo} | " + " | ".join(cells) + " |")
+    table = "\n".join(rows)
+    print(table)
+
+    used = sys.argv[1:] if argv is None else argv
+    command = "python -m sb3_ma2dbt.benchmarks.baselines" + (f" {' '.join(used)}" if used else "")
+    minutes = (time.perf_counter() - began) / 60
+    page = f"""# Baselines: MA2DBT, MAT, MAPPO, IPPO and MADDPG on Go Together and Fire Fighter
+
+Produced by `{command}` (issue 6) in {minutes:.0f} minutes of wall time.
+
+- **Budget**: {args.budget:,} team-steps of training per run (env transitions of the whole team; IPPO's
+  counter of agent-steps ran to {args.budget:,} × n_agents), one env, one CPU thread.
+- **Seeds**: training seeds {args.seeds}; every run evaluated on {args.eval_episodes} episodes reset with the
+  fixed evaluation seeds {EVAL_SEED}, {EVAL_SEED + 1}, … (not used in training), **stochastic** actions.
+- **Cell**: mean over training seeds of each run's mean evaluation return ± the standard deviation over
+  seeds, the half-width of a 95 % t interval of that mean, and each seed's value. Higher is better.
+- **Settings** (fixed, not tuned on these seeds): MA2DBT, MAT, MAPPO and IPPO share PPO's
+  {PPO_COMMON} with one minibatch of 256 team-steps per epoch; MA2DBT and MAT with their default
+  transformer (width 64, one block; MAT = vanilla blocks and one token per agent); MAPPO with its defaults
+  (64-64 ReLU MLPs, value normalisation, Huber loss, value clipping 0.2); IPPO = SB3's PPO over SuperSuit
+  with one copy of the env. MADDPG with openai/maddpg's settings (lr 1e-2, γ 0.95, τ 0.01, grad clip 0.5,
+  64-64 MLPs), except batch 256, an update every 10 steps and learning from step budget/20 (openai's
+  25 600 and every 100 steps do not fit this budget).
+- The random row is the uniformly random joint action.
+- In both envs every agent has one `Discrete` action, so MA2DBT's split view and MAT's product view
+  decide the same tokens: the MA2DBT–MAT difference here is the blocks (DeLighT vs vanilla), not the
+  composite-action split.
+
+{table}
+
+Reference points (`../shared/specs/toy-envs.md`): Go Together's optimum is 9.5 (the goal in 23 steps
+without a penalty); Fire Fighter's returns are minus the summed fire levels over 100 steps.
+
+## System
+
+{markdown()}
+"""
+    out = pathlib.Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(page)
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()
