@@ -24,6 +24,8 @@ action (each)      ``MultiDiscrete([3] * n_sub)`` (``n_sub=2``)
 observation        ``Box(0, 1, (3 + n_agents,))``: one-hot context, one-hot agent index
 reward             every agent receives the team reward, in [-30/11, 1]
 contexts           ``n_contexts=3``; with 1 the game is stateless (context always 0)
+penalty            ``penalty=-30``: the payoff of (0, 1) and (1, 0) (the climbing game's trap)
+trap               ``trap=False``: only agreements pay (11, 7, 5 on the diagonal): coordination without the trap
 optimum            every sub-action ``a = c``: reward 1 per step, return ``max_cycles``
 episode            ``max_cycles`` steps (8), then truncation
 state              the context one-hot (3,)
@@ -55,19 +57,33 @@ class CoordinationGame(ParallelEnv):
     :param n_sub: sub-actions per agent (≥ 1)
     :param max_cycles: steps per episode
     :param n_contexts: how many contexts are drawn from (1–3)
+    :param penalty: the climbing game's miscoordination payoff of (0, 1) and (1, 0): −30
+    :param trap: keep the climbing game's safe equilibria (payoff 6 for (1, 2)); False zeroes every off-diagonal
+        payoff, so a single token's deviation from any agreement earns 0 and no equilibrium traps learners
     :param render_mode: ``None`` or ``"ansi"``
     """
 
     metadata: ClassVar[dict[str, Any]] = {"name": "coordination_game_v0", "render_modes": ["ansi"], "is_parallelizable": True}
 
     def __init__(
-        self, n_agents: int = 2, n_sub: int = 2, max_cycles: int = 8, n_contexts: int = 3, render_mode: str | None = None
+        self,
+        n_agents: int = 2,
+        n_sub: int = 2,
+        max_cycles: int = 8,
+        n_contexts: int = 3,
+        penalty: float = -30.0,
+        trap: bool = True,
+        render_mode: str | None = None,
     ) -> None:
         if n_agents < 1 or n_sub < 1 or max_cycles < 1:
             raise ValueError(f"n_agents, n_sub and max_cycles must be ≥ 1, got {n_agents}, {n_sub}, {max_cycles}.")
         if not 1 <= n_contexts <= 3:
             raise ValueError(f"n_contexts must be 1, 2 or 3, got {n_contexts}.")
         self.n_contexts = n_contexts
+        self.payoff = CLIMBING_PAYOFF.copy()
+        self.payoff[0, 1] = self.payoff[1, 0] = penalty
+        if not trap:
+            self.payoff = np.diag(np.diag(CLIMBING_PAYOFF))
         if render_mode not in (None, "ansi"):
             raise ValueError(f"Unknown render_mode {render_mode!r}; choose None or 'ansi'.")
         self.n_agents, self.n_sub, self.max_cycles = n_agents, n_sub, max_cycles
@@ -117,8 +133,8 @@ class CoordinationGame(ParallelEnv):
         """
         u = (np.asarray(joint_action, dtype=np.int64).reshape(-1) - context) % 3
         if len(self.edges) == 0:  # one agent with one sub-action: a single-player climbing game's diagonal
-            return float(CLIMBING_PAYOFF[u[0], u[0]] / 11.0)
-        payoff = CLIMBING_PAYOFF[u[self.edges[:, 0]], u[self.edges[:, 1]]]
+            return float(self.payoff[u[0], u[0]] / 11.0)
+        payoff = self.payoff[u[self.edges[:, 0]], u[self.edges[:, 1]]]
         return float(payoff.sum() / (11.0 * len(self.edges)))
 
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict, dict]:

@@ -281,7 +281,7 @@ def test_presets():
     assert (ma2t.policy.block, ma2t.policy.split_actions, ma2t.baseline) == ("vanilla", True, "gae")
     assert (mat.policy.block, mat.policy.split_actions, mat.baseline, mat.n_epochs) == ("vanilla", False, "gae", 15)
     assert mat.batch_size == 32 and mat.critic is None  # one minibatch of the whole rollout
-    assert MA2DBT("CoordinationGame-v0").baseline == "counterfactual"
+    assert MA2DBT("CoordinationGame-v0").baseline == "gae"  # the best measured so far (see MA2DBT's docstring)
     assert MA2T("CoordinationGame-v0", policy_kwargs={"d_model": 32}).policy.d_model == 32
 
 

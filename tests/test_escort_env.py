@@ -539,7 +539,9 @@ def test_env_class_is_exported():
 def test_ma2dbt_learns_on_the_escort_env_tiny_budget():
     from sb3_ma2dbt import MA2DBT
 
-    model = MA2DBT("EscortEnv-v0", n_steps=16, batch_size=16, n_epochs=1, seed=0, policy_kwargs={"d_model": 32})
+    model = MA2DBT(
+        "EscortEnv-v0", baseline="counterfactual", n_steps=16, batch_size=16, n_epochs=1, seed=0, policy_kwargs={"d_model": 32}
+    )
     assert model.policy.n_tokens == 36 and model.state_source == "state"
     model.learn(32)
     env = gymnasium.make("EscortEnv-v0")

@@ -70,10 +70,13 @@ class MA2DBT(OnPolicyAlgorithm):
     :param huber_delta: δ of the Huber value loss
     :param max_grad_norm: gradient clipping norm
     :param target_kl: early-stop an update when the approximate KL exceeds 1.5 × this (None: never)
-    :param baseline: the per-token advantage X̂ (section III.C): ``"gae"`` (V only), ``"q_minus_v"``
-        (eq. 18), ``"counterfactual"`` (eq. 19, the paper's form and the default until the escort and toy
-        envs measure otherwise), ``"counterfactual_prefix"`` (eq. 19 with Q conditioned on the earlier
-        tokens: unbiased for an autoregressive policy) or ``"optimal"`` (eq. 21)
+    :param baseline: the per-token advantage X̂ (section III.C): ``"gae"`` (V only, the default),
+        ``"q_minus_v"`` (eq. 18), ``"counterfactual"`` (eq. 19, the paper's form), ``"counterfactual_prefix"``
+        (eq. 19 with Q conditioned on the earlier tokens: unbiased for an autoregressive policy) or
+        ``"optimal"`` (eq. 21). The default is the one that measured best so far: on
+        ``CoordinationGame-v0(n_contexts=1, trap=False)``, 3000 team-steps, seeds 0–2, ``gae`` reached the
+        optimum in 3/3 runs, ``counterfactual`` in 0/3 (2/3 with ``critic_learning_rate=1e-3``): the critic
+        lags the actor at small budgets (``docs/results/coordination.md``). The escort-env comparison is open.
     :param critic_learning_rate: learning rate of the Q critic's own Adam (the paper: 1e-4)
     :param critic_lambda: λ of the critic's TD(λ) targets (pymarl's COMA: 0.8)
     :param critic_tau: Polyak coefficient of the target critic, applied after **every critic optimizer
@@ -112,7 +115,7 @@ class MA2DBT(OnPolicyAlgorithm):
         huber_delta: float = 10.0,
         max_grad_norm: float = 10.0,
         target_kl: float | None = None,
-        baseline: str = "counterfactual",
+        baseline: str = "gae",
         critic_learning_rate: float = 1e-4,
         critic_lambda: float = 0.8,
         critic_tau: float = 0.01,
