@@ -1,0 +1,393 @@
+"""``python -m sb3_ma2dbt.benchmarks.toy_learning``: MA2DBT vs a random policy (and MAT) on the comparison envs.
+
+The comparison environments of the paper (section IV.A; ``envs/cleaner.py``, ``envs/fire_fighter.py``,
+``envs/go_together.py`` and the football stand-in ``envs/empty_goal.py``) as composite-action tasks: one decision
+chooses the next k primitive steps of every agent (``envs/composite.py``). For each env and k in {1, 3}:
+
+* **MA2DBT** on the split view (k tokens per agent), the package's default critic baseline;
+* **MAT** (the preset of ``sb3_ma2dbt.ma2dbt.presets``): one token per agent over the product of its k
+  sub-actions (4^3 = 64 options per agent for the grids, 19^3 = 6,859 for football at k = 3);
+* **random**: uniformly random composite actions (so uniformly random primitives).
+
+Same envs, same budget and the same evaluation for every row: the summed primitive reward of one episode, on the
+evaluation seeds :data:`EVAL_SEEDS` (separate from the training seeds), stochastic policy (the trained policy
+samples its actions; the torch generator is seeded before each evaluation so a run is reproducible). Football at
+k = 4 (19^4 = 130,321 options per decision): the split view trains (4 tokens of 19); the product view's facts —
+parameters, head size, peak memory, time per decision and per update — are measured in fresh subprocesses.
+Writes ``docs/results/toy_envs.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import resource
+import statistics
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+from scipy import stats
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.vec_env import VecNormalize
+
+from sb3_ma2dbt import MA2DBT, MAT
+from sb3_ma2dbt.info import markdown
+
+__all__ = [
+    "CONFIGS",
+    "EVAL_SEEDS",
+    "ToyConfig",
+    "evaluate",
+    "make_model",
+    "product_view_facts",
+    "random_returns",
+    "train",
+]
+
+#: Evaluation seeds (env resets), separate from every training seed (training uses seeds < 1000).
+EVAL_SEEDS: tuple[int, ...] = tuple(range(10_000, 10_020))
+#: Seed of the random policy's action sampler.
+RANDOM_POLICY_SEED = 12_345
+#: Team-steps (decisions) per rollout and env copy, copies per run.
+N_STEPS, N_ENVS = 64, 8
+
+
+@dataclass(frozen=True)
+class ToyConfig:
+    """How one env is trained and judged.
+
+    :param budget: training decisions (team-steps summed over the env copies) per k, for the tests
+    :param margin: how much higher than the random policy's mean return (same eval seeds) counts as clearly better
+    :param baseline: MA2DBT's advantage (``"counterfactual"``, the paper's form)
+    :param normalize_reward: train on SB3's ``VecNormalize`` reward scaling (no observation normalisation; the
+        evaluation sees the raw env). MA2DBT's critic baselines cannot run on a ``VecNormalize`` (it hides the
+        envs' ``reset_infos``, where the critic reads the state), so this goes with ``baseline="gae"``
+    :param env_kwargs: keyword arguments of the env (its horizon)
+    """
+
+    budget: dict[int, int]
+    margin: float
+    baseline: str = "counterfactual"
+    normalize_reward: bool = False
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+
+
+#: Per env: test budget per k, the "clearly better than random" margin, MA2DBT's baseline and reward scaling.
+#: Fire fighter's rewards are about -36 per step (returns in the thousands), too large for the critics unscaled.
+CONFIGS: dict[str, ToyConfig] = {
+    "Cleaner-v0": ToyConfig(budget={1: 8_192, 3: 8_192}, margin=5.0),
+    "FireFighter-v0": ToyConfig(budget={1: 8_192, 3: 8_192}, margin=250.0, baseline="gae", normalize_reward=True),
+    "GoTogether-v0": ToyConfig(budget={1: 16_384, 3: 16_384}, margin=30.0),
+    "EmptyGoal-v0": ToyConfig(budget={1: 8_192, 3: 8_192}, margin=0.15),
+}
+
+#: MA2DBT's training arguments on these envs (the package defaults otherwise). With lr 5e-4 and 4 epochs go
+#: together's policy jumped between iterations and training seed 0 stayed at random's level (seeds 1 and 2 learned);
+#: lr 2e-4 with 10 epochs learned on seed 0.
+MA2DBT_KWARGS: dict[str, Any] = {
+    "n_steps": N_STEPS,
+    "batch_size": 128,
+    "n_epochs": 10,
+    "learning_rate": 2e-4,
+    "policy_kwargs": {"d_model": 32},
+}
+#: MAT's (the preset's training defaults otherwise: 15 epochs, one minibatch per rollout, lr 5e-4).
+MAT_KWARGS: dict[str, Any] = {"n_steps": N_STEPS}
+
+
+def make_model(algo: str, env_id: str, k: int, seed: int, n_envs: int = N_ENVS, **overrides: Any) -> MA2DBT:
+    """An untrained model on ``n_envs`` DummyVecEnv copies of ``env_id`` (split view, k steps per decision).
+
+    :param algo: ``"ma2dbt"`` or ``"mat"``
+    :param env_id: a registered id of :data:`CONFIGS`
+    :param k: primitive steps per decision
+    :param seed: training seed (env copies and networks)
+    :param n_envs: env copies
+    :param overrides: arguments overriding :data:`MA2DBT_KWARGS` / :data:`MAT_KWARGS`
+    :return: the model
+    """
+    env_kwargs = {"steps_per_decision": k, **CONFIGS[env_id].env_kwargs}
+    venv = make_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs)
+    config = CONFIGS[env_id]
+    if config.normalize_reward:
+        venv = VecNormalize(venv, norm_obs=False, norm_reward=True, gamma=0.99)
+    if algo == "ma2dbt":
+        kwargs = {**MA2DBT_KWARGS, "baseline": config.baseline, **overrides}
+        return MA2DBT("MlpPolicy", venv, seed=seed, device="cpu", **kwargs)
+    if algo == "mat":
+        return MAT("MlpPolicy", venv, seed=seed, device="cpu", **{**MAT_KWARGS, **overrides})
+    raise ValueError(f"Unknown algorithm {algo!r}; choose 'ma2dbt' or 'mat'.")
+
+
+def train(algo: str, env_id: str, k: int, seed: int, budget: int | None = None) -> MA2DBT:
+    """Train one model for the env's budget (or ``budget`` decisions).
+
+    :param algo: ``"ma2dbt"`` or ``"mat"``
+    :param env_id: a registered id of :data:`CONFIGS`
+    :param k: primitive steps per decision
+    :param seed: training seed
+    :param budget: decisions to train for (None: :data:`CONFIGS`)
+    :return: the trained model
+    """
+    model = make_model(algo, env_id, k, seed)
+    return model.learn(CONFIGS[env_id].budget[k] if budget is None else budget)
+
+
+def evaluate(model: MA2DBT | None, env_id: str, k: int, seeds: tuple[int, ...] = EVAL_SEEDS) -> np.ndarray:
+    """Episode returns (summed primitive rewards) of a model, or of the uniformly random policy, on fixed seeds.
+
+    :param model: the trained model (stochastic actions, torch generator seeded first), or None for random
+    :param env_id: a registered id of :data:`CONFIGS`
+    :param k: primitive steps per decision
+    :param seeds: the env's reset seeds, one episode each
+    :return: the returns, one per seed
+    """
+    env = gym.make(env_id, steps_per_decision=k, **CONFIGS[env_id].env_kwargs)
+    env.action_space.seed(RANDOM_POLICY_SEED)
+    th.manual_seed(RANDOM_POLICY_SEED)
+    returns = []
+    for seed in seeds:
+        obs, _ = env.reset(seed=seed)
+        total, done = 0.0, False
+        while not done:
+            action = env.action_space.sample() if model is None else model.predict(obs, deterministic=False)[0]
+            obs, reward, terminated, truncated, _ = env.step(action)
+            total, done = total + float(reward), terminated or truncated
+        returns.append(total)
+    env.close()
+    return np.asarray(returns)
+
+
+def random_returns(env_id: str, k: int, seeds: tuple[int, ...] = EVAL_SEEDS) -> np.ndarray:
+    """The uniformly random policy's returns on ``seeds`` (see :func:`evaluate`)."""
+    return evaluate(None, env_id, k, seeds)
+
+
+# ---------------------------------------------------------------------- football k = 4, product vs split
+_PROBE_N_STEPS = 32
+
+
+def _probe(algo: str, k: int) -> dict[str, Any]:
+    """Measure one model on the football stand-in at k steps per decision (run in a fresh process).
+
+    :param algo: ``"mat"`` (product view: one token per agent over 19^k options) or ``"ma2dbt"`` (split view)
+    :param k: primitive steps per decision
+    :return: the facts (JSON-serialisable)
+    """
+    th.set_num_threads(1)
+    rss_start = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    start = time.perf_counter()
+    overrides: dict[str, Any] = {"n_steps": _PROBE_N_STEPS}
+    if algo == "ma2dbt":
+        overrides.update(batch_size=_PROBE_N_STEPS)
+    model = make_model(algo, "EmptyGoal-v0", k, seed=0, n_envs=1, **overrides)
+    build_s = time.perf_counter() - start
+    policy = model.policy
+    env = gym.make("EmptyGoal-v0", steps_per_decision=k)
+    obs, _ = env.reset(seed=EVAL_SEEDS[0])
+    decide = []
+    for _ in range(3 + 9):
+        tic = time.perf_counter()
+        action = model.predict(obs)[0]
+        decide.append(time.perf_counter() - tic)
+        obs, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            obs, _ = env.reset()
+    tic = time.perf_counter()
+    model.learn(_PROBE_N_STEPS)  # one rollout and one update
+    learn_s = time.perf_counter() - tic
+    updates = []
+    for _ in range(5):  # the same rollout again: the update alone
+        tic = time.perf_counter()
+        model.train()
+        updates.append(time.perf_counter() - tic)
+    return {
+        "algo": algo,
+        "k": k,
+        "view": "split" if policy.split_actions else "product",
+        "tokens_per_decision": int(policy.n_tokens),
+        "options_per_token": int(policy.m_max),
+        "head_outputs": int(policy.action_head.out_features),
+        "parameters": int(sum(p.numel() for p in policy.parameters())),
+        "build_s": build_s,
+        "decision_ms": [1e3 * t for t in decide[3:]],
+        "learn_one_rollout_s": learn_s,
+        "rollout_decisions": _PROBE_N_STEPS,
+        "n_epochs": int(model.n_epochs),
+        "batch_size": int(model.batch_size),
+        "update_s": updates,
+        "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        "rss_after_imports_mib": rss_start / 1024,
+    }
+
+
+def product_view_facts(algo: str, k: int, timeout: float = 600.0) -> dict[str, Any]:
+    """:func:`_probe` in a fresh Python process (so its peak memory is its own), or the reason it failed.
+
+    :param algo: ``"mat"`` or ``"ma2dbt"``
+    :param k: primitive steps per decision
+    :param timeout: seconds before the probe counts as failed
+    :return: the facts, or ``{"algo", "k", "error"}``
+    """
+    code = f"import json; from sb3_ma2dbt.benchmarks.toy_learning import _probe; print(json.dumps(_probe({algo!r}, {k})))"
+    try:
+        done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout, check=False)
+    except subprocess.TimeoutExpired:
+        return {"algo": algo, "k": k, "error": f"no result within {timeout:.0f} s"}
+    if done.returncode != 0:
+        tail = (done.stderr or done.stdout).strip().splitlines()[-1:] or [f"exit status {done.returncode}"]
+        return {"algo": algo, "k": k, "error": f"exit status {done.returncode}: {tail[0]}"}
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def _median_range(values: list[float], fmt: str) -> str:
+    return f"{statistics.median(values):{fmt}} ({min(values):{fmt}}–{max(values):{fmt}})"
+
+
+def _facts_table(facts: list[dict[str, Any]]) -> str:
+    lines = [
+        "| model (view) | tokens × options | head outputs | parameters | peak RSS MiB (after imports) "
+        "| decision ms, median (min–max) | update s, median (min–max) | one rollout + update s |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for f in facts:
+        if "error" in f:
+            lines.append(f"| {f['algo']} k={f['k']} | failed: {f['error']} | | | | | | |")
+            continue
+        lines.append(
+            f"| {f['algo']} ({f['view']}, k={f['k']}) | {f['tokens_per_decision']} × {f['options_per_token']:,} "
+            f"| {f['head_outputs']:,} | {f['parameters']:,} | {f['peak_rss_mib']:.0f} ({f['rss_after_imports_mib']:.0f}) "
+            f"| {_median_range(f['decision_ms'], '.2f')} | {_median_range(f['update_s'], '.2f')} "
+            f"| {f['learn_one_rollout_s']:.1f} |"
+        )
+    return "\n".join(lines)
+
+
+def _mean_std(values: list[float] | np.ndarray) -> str:
+    values = np.asarray(values, dtype=float)
+    return f"{values.mean():.2f} ± {values.std(ddof=1) if len(values) > 1 else 0.0:.2f}"
+
+
+def _t_interval(values: list[float]) -> str:
+    """The 95% t interval of the mean over seeds."""
+    values_arr = np.asarray(values, dtype=float)
+    if len(values_arr) < 2:
+        return "–"
+    half = stats.t.ppf(0.975, len(values_arr) - 1) * values_arr.std(ddof=1) / np.sqrt(len(values_arr))
+    return f"[{values_arr.mean() - half:.2f}, {values_arr.mean() + half:.2f}]"
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Train every algorithm × env × k × seed, evaluate, measure the football product view, write the page.
+
+    :param argv: command-line arguments
+    """
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--ks", type=int, nargs="+", default=[1, 3])
+    parser.add_argument("--envs", nargs="+", default=list(CONFIGS))
+    parser.add_argument("--algos", nargs="+", default=["ma2dbt", "mat"])
+    parser.add_argument("--budget", type=int, default=4_096, help="training decisions per run")
+    parser.add_argument("--mat-ks", type=int, nargs="+", default=[3], help="the k at which MAT runs")
+    parser.add_argument("--out", default="docs/results/toy_envs.md")
+    args = parser.parse_args(argv)
+    th.set_num_threads(1)
+    script_start = time.perf_counter()
+
+    facts = [product_view_facts("mat", 4), product_view_facts("ma2dbt", 4)]
+    print(_facts_table(facts), flush=True)
+
+    rows = []
+    for env_id in args.envs:
+        for k in args.ks:
+            budget = args.budget
+            rand = random_returns(env_id, k)
+            rows.append((env_id, k, "random", [float(rand.mean())], [0.0], budget))
+            print(f"{env_id} k={k} random: {rand.mean():.2f} (episodes: ± {rand.std():.2f})", flush=True)
+            for algo in [a for a in args.algos if a != "mat" or k in args.mat_ks]:
+                scores, seconds = [], []
+                for seed in args.seeds:
+                    tic = time.perf_counter()
+                    model = train(algo, env_id, k, seed, budget)
+                    seconds.append(time.perf_counter() - tic)
+                    scores.append(float(evaluate(model, env_id, k).mean()))
+                    print(f"{env_id} k={k} {algo} seed {seed}: {scores[-1]:.2f} ({seconds[-1]:.0f} s)", flush=True)
+                rows.append((env_id, k, algo, scores, seconds, budget))
+
+    lines = [
+        "| env | k | policy | budget (decisions) | return, mean ± std over seeds | 95% t interval | per seed "
+        "| margin over random | train s (mean) |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    random_of = {(env_id, k): scores[0] for env_id, k, algo, scores, _, _ in rows if algo == "random"}
+    for env_id, k, algo, scores, seconds, budget in rows:
+        if algo == "random":
+            lines.append(f"| {env_id} | {k} | random | – | {scores[0]:.2f} | – | – | – | – |")
+            continue
+        gap = np.mean(scores) - random_of[(env_id, k)]
+        per_seed = ", ".join(f"{s:.2f}" for s in scores)
+        lines.append(
+            f"| {env_id} | {k} | {algo} | {budget:,} | {_mean_std(scores)} | {_t_interval(scores)} | {per_seed} "
+            f"| {gap:+.2f} (needed {CONFIGS[env_id].margin:+.2f}) | {np.mean(seconds):.0f} |"
+        )
+    table = "\n".join(lines)
+    print(table)
+    total_min = (time.perf_counter() - script_start) / 60
+    command = "python -m sb3_ma2dbt.benchmarks.toy_learning " + " ".join(argv if argv is not None else sys.argv[1:])
+    baselines = ", ".join(
+        f"{env_id}: {c.baseline}{' + VecNormalize' if c.normalize_reward else ''}" for env_id, c in CONFIGS.items()
+    )
+    page = f"""# The comparison envs: MA2DBT vs random (and MAT) at k = 1 and 3; football at k = 4
+
+Command: `{command.strip()}` ({total_min:.0f} min on the machine below, which other jobs shared).
+
+Envs (``envs/``, ``../shared/specs/toy-envs.md``): `Cleaner-v0` (2 agents, 200 steps), `FireFighter-v0` (3 fighters,
+4 houses, 100 steps), `GoTogether-v0` (2 agents, 200 steps), `EmptyGoal-v0` (a numpy **stand-in** for GRF's
+`academy_empty_goal`, not GRF; 1 player, 19 actions, 400 steps), each with k primitive steps per decision. A
+return is the summed primitive reward of one episode, so the numbers are comparable across k.
+
+- Training: {N_ENVS} DummyVecEnv copies, training seeds {args.seeds} (env copies and networks), {args.budget:,}
+  decisions (team-steps summed over copies) per run — the budget that lets the whole script finish in under
+  25 minutes on this shared 2-core machine; the slow tests train one seed for `CONFIGS`' larger budgets.
+  MA2DBT: split view, {MA2DBT_KWARGS}; advantage `counterfactual` (the paper's form) except fire fighter,
+  which trains with `gae` on `VecNormalize` reward scaling ({baselines}). MAT: the `MAT` preset (product view,
+  vanilla block, GAE, 15 epochs, one minibatch per rollout, lr 5e-4), n_steps {N_STEPS}, at k in {args.mat_ks}
+  (at k = 1 the product view is the split view: one token of 4 or 19 options per agent).
+- Evaluation: one episode on each of the seeds {EVAL_SEEDS[0]}–{EVAL_SEEDS[-1]} (never used in training),
+  **stochastic** policy (`predict(deterministic=False)`, torch generator seeded with {RANDOM_POLICY_SEED} first); a
+  seed's score is its mean return over these {len(EVAL_SEEDS)} episodes. Random: uniformly random composite
+  actions (`action_space.sample()`, seeded {RANDOM_POLICY_SEED}) on the same eval seeds.
+- "Margin over random": the mean over seeds minus random's mean; the tests
+  (`tests/test_toy_learning.py`, `pytest -m slow`) require this margin for one training seed.
+
+{table}
+
+## Football stand-in at k = 4: the product view
+
+19^4 = 130,321 options per decision. MAT's product view is one token over all of them: its output head and its
+option embedding each have 130,321 rows. MA2DBT's split view is 4 tokens of 19. Each row below was measured in a
+fresh process (`product_view_facts`): build, 9 `predict` calls after 3 warm-ups, `learn` of one rollout of
+{_PROBE_N_STEPS} decisions (1 env) with one update, then 5 more updates on the same rollout (`model.train()`).
+Peak RSS is the process's maximum resident memory (imports included; the value after imports in brackets).
+
+{_facts_table(facts)}
+
+## Machine
+
+{markdown()}
+"""
+    out = pathlib.Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(page)
+    print(f"wrote {out} ({total_min:.1f} min)")
+
+
+if __name__ == "__main__":
+    main()
