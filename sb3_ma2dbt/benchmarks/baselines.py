@@ -1,7 +1,8 @@
 """``python -m sb3_ma2dbt.benchmarks.baselines``: every algorithm on Go Together and Fire Fighter at one budget.
 
-Rows: MA2DBT (its defaults), MAT (``MA2DBT`` with vanilla blocks and one token per agent over the product of
-its sub-actions, the MAT preset), MAPPO, IPPO (SB3's PPO over SuperSuit, MAPPO's PPO settings) and
+Rows: MA2DBT (counterfactual baseline), MAT (``MA2DBT``, counterfactual baseline,
+vanilla blocks and one token per agent over the product of
+its sub-actions; not the MAT preset), MAPPO, IPPO (SB3's PPO over SuperSuit, MAPPO's PPO settings) and
 MADDPG (openai/maddpg's settings with its learning start and update period scaled to the budget), plus the
 uniformly random policy. Each algorithm trains ``--seeds`` runs of ``--budget`` team-steps (env
 transitions of the whole team; IPPO's agent-step counter runs ``n_agents`` times faster for the same
@@ -50,11 +51,24 @@ def build(algo: str, env_id: str, seed: int, budget: int) -> Any:
     :param budget: team-steps of training (MADDPG's learning start and update period scale with it)
     :return: the model
     """
+    # The page was produced with the counterfactual baseline for both transformer rows (MA2DBT's default when
+    # it ran); it is pinned here so that the command reproduces the page.
     if algo == "MA2DBT":
-        return MA2DBT("MlpPolicy", env_id, batch_size=256, seed=seed, device="cpu", **PPO_COMMON)
+        return MA2DBT(
+            "MlpPolicy", env_id, baseline="counterfactual", batch_size=256, seed=seed, device="cpu", **PPO_COMMON
+        )
     if algo == "MAT":
         mat_policy = {"block": "vanilla", "split_actions": False}
-        return MA2DBT("MlpPolicy", env_id, batch_size=256, policy_kwargs=mat_policy, seed=seed, device="cpu", **PPO_COMMON)
+        return MA2DBT(
+            "MlpPolicy",
+            env_id,
+            baseline="counterfactual",
+            batch_size=256,
+            policy_kwargs=mat_policy,
+            seed=seed,
+            device="cpu",
+            **PPO_COMMON,
+        )
     if algo == "MAPPO":
         return MAPPO("MlpPolicy", env_id, batch_size=256, seed=seed, device="cpu", **PPO_COMMON)
     if algo == "IPPO":
