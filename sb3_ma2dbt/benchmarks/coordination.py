@@ -35,7 +35,7 @@ def train(algo: str, env_kwargs: dict, budget: int, seed: int):
     :return: the model
     """
     venv = make_vec_env("CoordinationGame-v0", n_envs=4, seed=seed, env_kwargs=env_kwargs)
-    common = {"n_steps": 64, "batch_size": 64, "n_epochs": 10, "seed": seed, "device": "cpu"}
+    common = {"n_steps": 16, "batch_size": 64, "n_epochs": 10, "seed": seed, "device": "cpu"}
     if algo == "ppo":
         model = PPO("MlpPolicy", venv, ent_coef=0.01, learning_rate=5e-4, **common)
     else:
@@ -67,10 +67,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--n-agents", type=int, default=2)
     parser.add_argument("--n-sub", type=int, default=2)
+    parser.add_argument("--n-contexts", type=int, default=3)
+    parser.add_argument("--no-trap", action="store_true", help="only agreements pay (CoordinationGame trap=False)")
     parser.add_argument("--out", default="docs/results/coordination.md")
     args = parser.parse_args(argv)
     th.set_num_threads(1)
-    env_kwargs = {"n_agents": args.n_agents, "n_sub": args.n_sub}
+    env_kwargs = {"n_agents": args.n_agents, "n_sub": args.n_sub, "n_contexts": args.n_contexts, "trap": not args.no_trap}
     rows = []
     for algo in ("ma2dbt-delight", "ma2dbt-vanilla", "ppo"):
         scores, seconds = [], []
@@ -95,18 +97,25 @@ def main(argv: list[str] | None = None) -> None:
     seeds = " ".join(map(str, args.seeds))
     command = (
         f"python -m sb3_ma2dbt.benchmarks.coordination --budget {args.budget} --seeds {seeds} "
-        f"--n-agents {args.n_agents} --n-sub {args.n_sub}"
+        f"--n-agents {args.n_agents} --n-sub {args.n_sub} --n-contexts {args.n_contexts}"
+        + (" --no-trap" if args.no_trap else "")
+        + f" --out {args.out}"
+    )
+    game = (
+        "only agreements pay (11, 7, 5 for all-0, all-1, all-2 on each edge; any deviation 0)"
+        if args.no_trap
+        else "a chain of climbing games; the independent learners' safe equilibrium is 5/11 ≈ 0.455"
     )
     page = f"""# Coordination game: MA2DBT vs independent heads
 
 Command: `{command}`
 
-`CoordinationGame-v0` with {args.n_agents} agents × {args.n_sub} sub-actions of 3 options (a chain of climbing games
-within and across agents; optimum 1.0 per step, the independent learners' safe equilibrium 5/11 ≈ 0.455).
-Budget {args.budget} team-steps per run on 4 DummyVecEnv copies, n_steps 64, batch 64, 10 epochs; training seeds
+`CoordinationGame-v0` with {args.n_agents} agents × {args.n_sub} sub-actions of 3 options, {args.n_contexts} context(s):
+{game}; optimum 1.0 per step.
+Budget {args.budget} team-steps per run on 4 DummyVecEnv copies, n_steps 16, batch 64, 10 epochs; training seeds
 {args.seeds}; evaluation: deterministic, 20 episodes on seeds 10000–10019. PPO is SB3's `PPO("MlpPolicy")`
 with independent MultiDiscrete heads over the flattened team observation (ent_coef 0.01, lr 5e-4).
-MA2DBT: d_model 32, 1 block, default hyperparameters otherwise.
+MA2DBT: d_model 32, 1 block, default hyperparameters otherwise (baseline `gae`).
 
 {table}
 
