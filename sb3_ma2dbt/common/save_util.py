@@ -13,7 +13,7 @@ import zipfile
 from typing import Any
 
 
-__all__ = ["as_zip_path", "check_saved_algorithm", "saved_algorithm", "saved_value"]
+__all__ = ["RefuseForeignZips", "as_zip_path", "check_saved_algorithm", "saved_algorithm", "saved_value"]
 
 
 def saved_algorithm(path: Any) -> str | None:
@@ -80,3 +80,44 @@ def saved_value(path: Any, key: str, default: Any) -> Any:
             zip_path.seek(0)
     value = data.get(key, default)
     return default if isinstance(value, dict) and ":serialized:" in value else value
+
+
+class RefuseForeignZips:
+    """Mixin for SB3 algorithms (list it before the SB3 base class): ``load`` refuses another algorithm's zip.
+
+    The algorithm stores ``self.algorithm_class = "module.ClassName"`` in its constructor, which SB3 saves in
+    the zip's data.
+    """
+
+    @classmethod
+    def load(  # type: ignore[no-untyped-def]
+        cls,
+        path: Any,
+        env: Any = None,
+        device: Any = "auto",
+        custom_objects: dict[str, Any] | None = None,
+        print_system_info: bool = False,
+        force_reset: bool = True,
+        **kwargs: Any,
+    ):
+        """Load a zip saved by this algorithm class; a zip of another algorithm is refused with a clear error.
+
+        :param path: the zip (path or file-like)
+        :param env: the env to attach (optional)
+        :param device: torch device
+        :param custom_objects: objects replacing saved ones (SB3's ``load``)
+        :param print_system_info: print the saving and loading systems' versions
+        :param force_reset: reset the env before the next ``learn``
+        :param kwargs: attributes to overwrite on the loaded model
+        :return: the model
+        """
+        check_saved_algorithm(cls, path)
+        return super().load(  # type: ignore[misc]
+            path,
+            env=env,
+            device=device,
+            custom_objects=custom_objects,
+            print_system_info=print_system_info,
+            force_reset=force_reset,
+            **kwargs,
+        )

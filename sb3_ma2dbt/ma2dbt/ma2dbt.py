@@ -27,7 +27,7 @@ from sb3_ma2dbt.common.baselines import (
 from sb3_ma2dbt.common.buffers import TeamRolloutBuffer
 from sb3_ma2dbt.common.critic import TokenQCritic
 from sb3_ma2dbt.common.policies import TeamTransformerPolicy, team_spaces
-from sb3_ma2dbt.common.save_util import check_saved_algorithm
+from sb3_ma2dbt.common.save_util import RefuseForeignZips
 from sb3_ma2dbt.ma2dbt.policies import MlpPolicy
 
 __all__ = ["DEFAULT_TOTAL_TIMESTEPS", "MA2DBT"]
@@ -40,7 +40,7 @@ DEFAULT_TOTAL_TIMESTEPS = 100_000
 _VALUE_LOSSES = ("huber", "mse")
 
 
-class MA2DBT(OnPolicyAlgorithm):
+class MA2DBT(RefuseForeignZips, OnPolicyAlgorithm):
     """Multi-Agent Multi-Action DeLighT Baseline Transformer (MA2DBT).
 
     Paper: Gao et al., "A Sequential Decision Algorithm of Reinforcement Learning for Composite Action
@@ -590,37 +590,3 @@ class MA2DBT(OnPolicyAlgorithm):
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "_masks_supported", "_last_states", "_q_explained_variance"]
-
-    @classmethod
-    def load(  # type: ignore[override]
-        cls: type[SelfMA2DBT],
-        path: Any,
-        env: GymEnv | None = None,
-        device: th.device | str = "auto",
-        custom_objects: dict[str, Any] | None = None,
-        print_system_info: bool = False,
-        force_reset: bool = True,
-        **kwargs: Any,
-    ) -> SelfMA2DBT:
-        """Load a zip saved by this algorithm; a zip of another algorithm is refused with a clear error.
-
-        :param path: the zip (path or file-like)
-        :param env: the env to attach (optional)
-        :param device: torch device
-        :param custom_objects: objects replacing saved ones (SB3's ``load``)
-        :param print_system_info: print the saving and loading systems' versions
-        :param force_reset: reset the env before the next ``learn``
-        :param kwargs: attributes to overwrite on the loaded model
-        :return: the model
-        """
-        check_saved_algorithm(cls, path)
-        model = super().load(
-            path,
-            env=env,
-            device=device,
-            custom_objects=custom_objects,
-            print_system_info=print_system_info,
-            force_reset=force_reset,
-            **kwargs,
-        )
-        return model  # type: ignore[return-value]

@@ -19,7 +19,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from sb3_ma2dbt.common.maddpg_buffers import TeamReplayBuffer, TeamReplayBufferSamples
 from sb3_ma2dbt.common.maddpg_policies import MADDPGPolicy
 from sb3_ma2dbt.common.policies import team_spaces
-from sb3_ma2dbt.common.save_util import check_saved_algorithm
+from sb3_ma2dbt.common.save_util import RefuseForeignZips
 from sb3_ma2dbt.maddpg.policies import MlpPolicy
 
 __all__ = ["MADDPG"]
@@ -38,7 +38,7 @@ def _clip_each(parameters: Any, max_norm: float) -> None:
         grad.mul_(scale)
 
 
-class MADDPG(OffPolicyAlgorithm):
+class MADDPG(RefuseForeignZips, OffPolicyAlgorithm):
     """Multi-Agent Deep Deterministic Policy Gradient (MADDPG) with straight-through Gumbel-softmax actors.
 
     Paper: Lowe, Wu, Tamar, Harb, Abbeel & Mordatch, "Multi-Agent Actor-Critic for Mixed
@@ -302,36 +302,3 @@ class MADDPG(OffPolicyAlgorithm):
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy", "policy.actor_optimizer", "policy.critic_optimizer"], []
-
-    @classmethod
-    def load(  # type: ignore[override]
-        cls: type[SelfMADDPG],
-        path: Any,
-        env: GymEnv | None = None,
-        device: th.device | str = "auto",
-        custom_objects: dict[str, Any] | None = None,
-        print_system_info: bool = False,
-        force_reset: bool = True,
-        **kwargs: Any,
-    ) -> SelfMADDPG:
-        """Load a zip saved by this algorithm; a zip of another algorithm is refused with a clear error.
-
-        :param path: the zip (path or file-like)
-        :param env: the env to attach (optional)
-        :param device: torch device
-        :param custom_objects: objects replacing saved ones (SB3's ``load``)
-        :param print_system_info: print the saving and loading systems' versions
-        :param force_reset: reset the env before the next ``learn``
-        :param kwargs: attributes to overwrite on the loaded model
-        :return: the model
-        """
-        check_saved_algorithm(cls, path)
-        return super().load(  # type: ignore[return-value]
-            path,
-            env=env,
-            device=device,
-            custom_objects=custom_objects,
-            print_system_info=print_system_info,
-            force_reset=force_reset,
-            **kwargs,
-        )

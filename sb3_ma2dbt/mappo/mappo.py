@@ -20,7 +20,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from sb3_ma2dbt.common.mappo_buffers import MAPPORolloutBuffer
 from sb3_ma2dbt.common.mappo_policies import MAPPOPolicy
 from sb3_ma2dbt.common.policies import team_spaces
-from sb3_ma2dbt.common.save_util import check_saved_algorithm
+from sb3_ma2dbt.common.save_util import RefuseForeignZips
 from sb3_ma2dbt.mappo.policies import MlpPolicy
 
 __all__ = ["MAPPO", "base_vec_env"]
@@ -45,7 +45,7 @@ def _masked_mean(x: th.Tensor, mask: th.Tensor) -> th.Tensor:
     return (x * mask).sum() / mask.sum().clamp(min=1.0)
 
 
-class MAPPO(OnPolicyAlgorithm):
+class MAPPO(RefuseForeignZips, OnPolicyAlgorithm):
     """Multi-Agent PPO (MAPPO) with parameter sharing and a centralised value function.
 
     Paper: Yu, Velu, Vinitsky, Gao, Wang, Bayen & Wu, "The Surprising Effectiveness of PPO in Cooperative
@@ -455,36 +455,3 @@ class MAPPO(OnPolicyAlgorithm):
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "_masks_supported", "_extras_of", "_last_states", "_last_alive"]
-
-    @classmethod
-    def load(  # type: ignore[override]
-        cls: type[SelfMAPPO],
-        path: Any,
-        env: GymEnv | None = None,
-        device: th.device | str = "auto",
-        custom_objects: dict[str, Any] | None = None,
-        print_system_info: bool = False,
-        force_reset: bool = True,
-        **kwargs: Any,
-    ) -> SelfMAPPO:
-        """Load a zip saved by this algorithm; a zip of another algorithm is refused with a clear error.
-
-        :param path: the zip (path or file-like)
-        :param env: the env to attach (optional)
-        :param device: torch device
-        :param custom_objects: objects replacing saved ones (SB3's ``load``)
-        :param print_system_info: print the saving and loading systems' versions
-        :param force_reset: reset the env before the next ``learn``
-        :param kwargs: attributes to overwrite on the loaded model
-        :return: the model
-        """
-        check_saved_algorithm(cls, path)
-        return super().load(  # type: ignore[return-value]
-            path,
-            env=env,
-            device=device,
-            custom_objects=custom_objects,
-            print_system_info=print_system_info,
-            force_reset=force_reset,
-            **kwargs,
-        )
