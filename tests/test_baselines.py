@@ -283,6 +283,13 @@ def test_presets():
     assert mat.batch_size == 32 and mat.critic is None  # one minibatch of the whole rollout
     assert MA2DBT("CoordinationGame-v0").baseline == "gae"  # the best measured so far (see MA2DBT's docstring)
     assert MA2T("CoordinationGame-v0", policy_kwargs={"d_model": 32}).policy.d_model == 32
+    # MAT's own blocks: post-LN, and the encoder row as query/residual of the decoder's second attention
+    cfg = mat.policy.transformer_config
+    assert (cfg.norm, cfg.cross_attention) == ("post", "mat")
+    assert (ma2t.policy.transformer_config.norm, ma2t.policy.transformer_config.cross_attention) == ("pre", "standard")
+    # the user's transformer_kwargs merge key by key with the preset's
+    merged = MAT("CoordinationGame-v0", policy_kwargs={"transformer_kwargs": {"norm": "pre"}}).policy.transformer_config
+    assert (merged.norm, merged.cross_attention) == ("pre", "mat")
 
 
 def test_unknown_baseline():

@@ -263,6 +263,23 @@ def test_default_hooks_predict_and_fallbacks(monkeypatch):
     assert th.equal(a[0], _policy().sample(obs, deterministic=True, fast=False)[0])
 
 
+@pytest.mark.parametrize("mat_option", [{"norm": "post"}, {"cross_attention": "mat"}])
+@pytest.mark.parametrize("split", [True, False])
+def test_mat_blocks_fall_back_to_torch(mat_option, split):
+    """The C code has pre-norm blocks with standard cross-attention only: MAT's options decline, never mis-decode."""
+    policy = _policy(block="vanilla", split_actions=split, transformer_kwargs=mat_option)
+    obs = _obs(policy, 4)
+    assert FastDecision().decide(policy, obs, True, None) is None
+    _sharpen(policy)
+    for masks in (None, _masks(policy, 4)):
+        fast = policy.sample(obs, deterministic=True, action_masks=masks)  # fast_decode on: falls back
+        torch_path = policy.sample(obs, deterministic=True, action_masks=masks, fast=False)
+        redecoded = policy.sample(obs, deterministic=True, action_masks=masks, use_cache=False)
+        for a, b, c in zip(fast, torch_path, redecoded, strict=True):
+            assert th.equal(a, b)
+            th.testing.assert_close(c, a, atol=1e-5, rtol=0)
+
+
 def test_one_snapshot_object_never_mixes_policies():
     first, second = _policy(seed=0), _policy(seed=1)
     obs = _obs(first, 3)

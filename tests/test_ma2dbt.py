@@ -15,6 +15,7 @@ from tests.dummy_envs import DyingEnv
 
 SMALL = {"d_model": 16, "transformer_kwargs": {"delight_n_min": 2, "delight_n_max": 4}}
 FAST = {"n_steps": 16, "batch_size": 16, "n_epochs": 2}
+MAT_BLOCKS = {"norm": "post", "cross_attention": "mat"}
 
 POLICY_VARIANTS = [
     {"block": "delight", "decision_order": "agent", "split_actions": True},
@@ -23,7 +24,11 @@ POLICY_VARIANTS = [
     {"block": "vanilla", "decision_order": "action", "split_actions": True, "n_blocks": 2},
     {"block": "vanilla", "decision_order": "agent", "split_actions": False},
     {"block": "delight", "decision_order": "agent", "split_actions": False, "n_blocks": 2},
+    # MAT's blocks (post-LN, encoder row as query/residual of the second decoder attention): the torch path
+    {"block": "vanilla", "decision_order": "agent", "split_actions": False, "transformer_kwargs": MAT_BLOCKS},
+    {"block": "vanilla", "decision_order": "action", "split_actions": True, "n_blocks": 2, "transformer_kwargs": MAT_BLOCKS},
 ]
+SPLIT_VARIANTS = [v for v in POLICY_VARIANTS if v["split_actions"]]
 
 
 def _model(env="CoordinationGame-v0", seed=0, **policy_kwargs):
@@ -94,7 +99,7 @@ def test_rollout_and_teacher_forced_log_probs_agree(variant):
             assert flat[np.arange(5)[:, None], offsets + actions.numpy()].all()
 
 
-@pytest.mark.parametrize("variant", POLICY_VARIANTS[:4], ids=lambda v: "-".join(str(x) for x in v.values()))
+@pytest.mark.parametrize("variant", SPLIT_VARIANTS, ids=lambda v: "-".join(str(x) for x in v.values()))
 def test_no_token_sees_later_tokens(variant):
     model = _model(env=gym.make("CoordinationGame-v0", n_agents=3, n_sub=3), **variant)
     policy = model.policy

@@ -23,6 +23,9 @@ CONFIGS = [
         ("delight", {"d_model": 32}, "d32"),  # g_max = 1: one group per layer
         ("vanilla", {}, ""),
         ("vanilla", {"n_head": 4}, "4heads"),
+        ("vanilla", {"norm": "post"}, "post"),
+        ("vanilla", {"cross_attention": "mat"}, "mat"),
+        ("vanilla", {"norm": "post", "cross_attention": "mat", "n_head": 4}, "post-mat-4heads"),  # MAT's own blocks
     ]
     for n_blocks in (1, 2)
 ]
@@ -48,6 +51,14 @@ def inputs(config: TransformerConfig, batch: int = BATCH) -> tuple[torch.Tensor,
     return torch.randn(batch, N_AGENTS, config.d_model), torch.randn(batch, SEQ_LEN, config.d_model)
 
 
+TOKEN_AGENT = torch.arange(SEQ_LEN) % N_AGENTS  # the agent each token decides for (as the policy's tok_agent)
+
+
+def token_memory(decoder: Decoder, memory: torch.Tensor) -> torch.Tensor | None:
+    """The encoder row of each token's agent, where the decoder needs it (MAT cross-attention)."""
+    return memory[:, TOKEN_AGENT] if decoder.needs_token_memory else None
+
+
 @pytest.mark.parametrize("config_kwargs", CONFIGS)
 @pytest.mark.parametrize("max_len", [SEQ_LEN, None])
 def test_cache_matches_teacher_forcing(config_kwargs: dict, max_len: int | None) -> None:
@@ -55,8 +66,9 @@ def test_cache_matches_teacher_forcing(config_kwargs: dict, max_len: int | None)
     obs, x = inputs(config)
     with torch.no_grad():
         memory = encoder(obs)
-        full = decoder(x, memory)
-        cache = decoder.init_cache(memory, max_len)
+        tm = token_memory(decoder, memory)
+        full = decoder(x, memory, tm)
+        cache = decoder.init_cache(memory, max_len, token_memory=tm)
         assert cache.max_len == (config.max_len if max_len is None else max_len)
         for t in range(SEQ_LEN):
             assert cache.pos == t
@@ -64,20 +76,23 @@ def test_cache_matches_teacher_forcing(config_kwargs: dict, max_len: int | None)
             assert out.shape == (BATCH, 1, config.d_model)
             torch.testing.assert_close(out, full[:, t : t + 1], atol=1e-5, rtol=0)
         # a fresh cache decodes the next decision from scratch
-        cache = decoder.init_cache(memory, max_len)
+        cache = decoder.init_cache(memory, max_len, token_memory=tm)
         torch.testing.assert_close(decoder.step(x[:, :1], cache), full[:, :1], atol=1e-5, rtol=0)
 
 
-@pytest.mark.parametrize("block", ["delight", "vanilla"])
-def test_weights_folded_once_serve_many_decisions(block: str) -> None:
-    config, encoder, decoder = make({"block": block, "n_blocks": 2})
+@pytest.mark.parametrize(
+    "extra", [{"block": "delight"}, {"block": "vanilla"}, {"block": "vanilla", "norm": "post", "cross_attention": "mat"}]
+)
+def test_weights_folded_once_serve_many_decisions(extra: dict) -> None:
+    config, encoder, decoder = make({**extra, "n_blocks": 2})
     with torch.no_grad():
         weights = decoder.fold_weights()
         for _ in range(2):
             obs, x = inputs(config, batch=16)
             memory = encoder(obs)
-            full = decoder(x, memory)
-            cache = decoder.init_cache(memory, SEQ_LEN, weights=weights)
+            tm = token_memory(decoder, memory)
+            full = decoder(x, memory, tm)
+            cache = decoder.init_cache(memory, SEQ_LEN, weights=weights, token_memory=tm)
             out = torch.cat([decoder.step(x[:, t : t + 1], cache) for t in range(SEQ_LEN)], dim=1)
             torch.testing.assert_close(out, full, atol=1e-5, rtol=0)
 
@@ -99,14 +114,16 @@ def test_causality_and_memory_dependence(config_kwargs: dict) -> None:
     obs, x = inputs(config)
     with torch.no_grad():
         memory = encoder(obs)
-        out = decoder(x, memory)
+        tm = token_memory(decoder, memory)
+        out = decoder(x, memory, tm)
         for t in (0, 5, SEQ_LEN - 1):
             x_changed = x.clone()
             x_changed[:, t:] += torch.randn_like(x_changed[:, t:])
-            out_changed = decoder(x_changed, memory)
+            out_changed = decoder(x_changed, memory, tm)
             torch.testing.assert_close(out_changed[:, :t], out[:, :t], atol=1e-6, rtol=0)
             assert not torch.allclose(out_changed[:, t], out[:, t], atol=1e-4)
-        other = decoder(x, encoder(torch.randn_like(obs)))
+        other_memory = encoder(torch.randn_like(obs))
+        other = decoder(x, other_memory, token_memory(decoder, other_memory))
         assert (other - out).abs().amax(dim=-1).min() > 1e-4  # every token sees the encoder output
 
 
@@ -194,12 +211,53 @@ def test_bad_block_name_raises() -> None:
         TransformerConfig(block="vanilla", d_model=64, n_head=3)
 
 
+def test_bad_norm_and_cross_attention_raise() -> None:
+    with pytest.raises(ValueError, match="norm 'mid'"):
+        TransformerConfig(block="vanilla", norm="mid")
+    with pytest.raises(ValueError, match="cross_attention 'sideways'"):
+        TransformerConfig(block="vanilla", cross_attention="sideways")
+    for option in ({"norm": "post"}, {"cross_attention": "mat"}):
+        with pytest.raises(ValueError, match="DeLighT"):
+            TransformerConfig(block="delight", **option)
+    _, encoder, decoder = make({"block": "vanilla", "cross_attention": "mat"})
+    memory = encoder(torch.randn(1, N_AGENTS, 64))
+    with pytest.raises(ValueError, match="token_memory"):
+        decoder(torch.randn(1, SEQ_LEN, 64), memory)
+    with pytest.raises(ValueError, match="token_memory"):
+        decoder.init_cache(memory)
+    cache = decoder.init_cache(memory, max_len=4, token_memory=memory[:, :2])  # rows for two tokens only
+    with torch.no_grad():
+        decoder.step(torch.randn(1, 1, 64), cache)
+        decoder.step(torch.randn(1, 1, 64), cache)
+        with pytest.raises(IndexError, match="2 rows"):
+            decoder.step(torch.randn(1, 1, 64), cache)
+
+
+def test_mat_blocks_by_hand() -> None:
+    """One post-LN MAT decoder block written out: LN1(x + SA(x)); LN2(r + CA(q=r, kv=·, causal)); LN3(· + MLP(·))."""
+    config, encoder, decoder = make({"block": "vanilla", "norm": "post", "cross_attention": "mat"})
+    obs, x = inputs(config)
+    with torch.no_grad():
+        memory = encoder(obs)
+        tm = memory[:, TOKEN_AGENT]
+        block = decoder.blocks[0]
+        h = decoder.ln_f(x)  # post-LN: the input is normalised, the output is the last block's
+        h = block.ln_1(h + block.attn(h))
+        h = block.ln_2(tm + block.cross_attn(tm, h, causal=True))
+        h = block.ln_3(h + block.mlp(h))
+        torch.testing.assert_close(decoder(x, memory, tm), h)
+        e = encoder.ln_f(obs)
+        e = encoder.blocks[0].ln_1(e + encoder.blocks[0].attn(e))
+        torch.testing.assert_close(memory, encoder.blocks[0].ln_3(e + encoder.blocks[0].mlp(e)))
+
+
 @pytest.mark.parametrize("config_kwargs", CONFIGS)
 def test_gradients_reach_every_parameter(config_kwargs: dict) -> None:
     config, encoder, decoder = make(config_kwargs)
     encoder.train(), decoder.train()
     obs, x = inputs(config)
-    out = decoder(x, encoder(obs))
+    memory = encoder(obs)
+    out = decoder(x, memory, token_memory(decoder, memory))
     (out * torch.randn_like(out)).sum().backward()
     for module in (encoder, decoder):
         for name, param in module.named_parameters():

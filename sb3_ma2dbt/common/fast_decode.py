@@ -668,7 +668,8 @@ class FastDecision:
         :param redecode: re-run the decoder over the whole prefix for every token instead of using the key/value
             cache (the same results, slower: for benchmarks)
         :return: flat env actions ``(B, n * d)`` (int64), values ``(B, n)``, per-token log_prob ``(B, L)``; None
-            where the compiled path cannot run (no C compiler, parameters not CPU float32, an unsupported layer)
+            where the compiled path cannot run (no C compiler, parameters not CPU float32, an unsupported layer, MAT's
+            ``norm="post"`` or ``cross_attention="mat"``: the caller falls back to torch)
         """
         lib = load_library()
         if lib is None or obs.device.type != "cpu" or not self.refresh(policy):
@@ -750,6 +751,10 @@ def _block_descriptor(block: Block, packer: _Packer, layers: list[list[int]], d:
 
 def _pack(policy: TeamTransformerPolicy) -> tuple[np.ndarray, np.ndarray]:
     """Fold and pack a policy's parameters into the float buffer and int table the C code reads."""
+    cfg = policy.decoder.config
+    if cfg.norm != "pre" or cfg.cross_attention != "standard" or policy.encoder.config.norm != "pre":
+        # the C code implements pre-norm blocks with standard cross-attention only: MAT's options use torch
+        raise ValueError(f"the compiled path has no norm={cfg.norm!r} / cross_attention={cfg.cross_attention!r}")
     ln, lin, act = policy.obs_embed
     v1, v_act, v2 = policy.value_head
     if not (isinstance(ln, nn.LayerNorm) and isinstance(lin, nn.Linear) and _is_gelu(act, "none") and _is_gelu(v_act, "none")):

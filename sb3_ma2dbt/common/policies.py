@@ -93,7 +93,7 @@ class TeamTransformerPolicy(ActorCriticPolicy):
         of its sub-actions (False, MAT's view)
     :param dropout: dropout inside the blocks
     :param transformer_kwargs: further fields of :class:`~sb3_ma2dbt.common.transformer.TransformerConfig`
-        (DeLighT depths and width multiplier, ...)
+        (DeLighT depths and width multiplier; ``norm="post"`` and ``cross_attention="mat"``: MAT's vanilla blocks, ...)
     :param ortho_init: orthogonal initialisation of the linear layers outside the blocks
     :param optimizer_class: the optimizer
     :param optimizer_kwargs: its keyword arguments
@@ -263,6 +263,10 @@ class TeamTransformerPolicy(ActorCriticPolicy):
         rep = self.encoder(x)  # (B, n, d_model)
         return rep, self.value_head(rep).squeeze(-1)
 
+    def _token_memory(self, rep: th.Tensor) -> th.Tensor | None:
+        """The encoder row of each token's agent ``(B, L, d_model)`` where the decoder needs it (MAT cross-attention)."""
+        return rep[:, self.tok_agent] if self.decoder.needs_token_memory else None
+
     def token_masks(self, action_masks: th.Tensor | None, batch: int) -> th.Tensor:
         """Valid options per token, decision order.
 
@@ -315,7 +319,7 @@ class TeamTransformerPolicy(ActorCriticPolicy):
         start = th.full((batch, 1), self.start_index, dtype=th.long, device=gid.device)
         prev = th.cat([start, gid[:, :-1]], dim=1)  # shift right: token t sees the option chosen at t-1
         x = self.option_embed(prev) + self.token_pos_embed + self.rep_proj(rep)[:, self.tok_agent]  # (B, L, d_model)
-        h = self.decoder(x, rep)  # (B, L, d_model)
+        h = self.decoder(x, rep, self._token_memory(rep))  # (B, L, d_model)
         logits = self._masked_logits(h, self.token_masks(action_masks, batch))
         return values, tokens, F.log_softmax(logits, dim=-1)  # (B, L, m_max)
 
@@ -377,7 +381,8 @@ class TeamTransformerPolicy(ActorCriticPolicy):
         batch = obs.shape[0]
         rep, values = self.encode(obs)
         pos = self.token_pos_embed + self.rep_proj(rep)[:, self.tok_agent]  # (B, L, d_model), fixed per decision
-        cache = self.decoder.init_cache(rep, self.n_tokens) if use_cache else None
+        token_memory = self._token_memory(rep)
+        cache = self.decoder.init_cache(rep, self.n_tokens, token_memory=token_memory) if use_cache else None
         inputs = th.empty(batch, self.n_tokens, self.d_model, device=obs.device)  # the prefix, when re-decoding
         # Everything that does not depend on the choices is prepared once per decision, so that one token
         # costs one decoder step and a handful of small ops (the rollout is the hot loop).
@@ -397,7 +402,7 @@ class TeamTransformerPolicy(ActorCriticPolicy):
                 h = self.decoder.step(x, cache)[:, 0]  # (B, d_model)
             else:
                 inputs[:, t : t + 1] = x
-                h = self.decoder(inputs[:, : t + 1], rep)[:, t]  # (B, d_model)
+                h = self.decoder(inputs[:, : t + 1], rep, token_memory)[:, t]  # (B, d_model)
             w, b, lo = heads[t]
             logits = F.linear(h, w, b)  # (B, m_t)
             if penalty_t[t] is not None:

@@ -6,6 +6,14 @@ L = n·d sub-action tokens of one joint decision: causal self-attention, attenti
 (queries from the token stream, keys/values from the encoder output) and a feed-forward layer per block. Both stacks
 are pre-norm and end with a LayerNorm. ``Decoder.forward`` is the teacher-forced pass used in training;
 ``Decoder.init_cache`` + ``Decoder.step`` decode one token at a time for the rollout and give the same outputs.
+(Pre-norm and standard cross-attention are the defaults; see MAT's options below.)
+
+MAT's own semantics (PKU-MARL/Multi-Agent-Transformer, the ``MAT`` preset) are two options of the vanilla block:
+``TransformerConfig.norm="post"`` (post-LN blocks LN(x + f(x)); each stack then normalises its input with ``ln_f``
+instead of its output) and ``TransformerConfig.cross_attention="mat"`` (the decoder's second attention takes, for
+each token, the encoder row of the token's agent as query and residual, ``token_memory`` (B, L, d_m), and the
+action stream as keys/values, causally). Both work in ``forward`` and in ``init_cache`` + ``step``; the compiled
+rollout path (``fast_decode``) declines them.
 
 Block types (``TransformerConfig.block``):
 
@@ -68,6 +76,8 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 BLOCK_TYPES = ("delight", "vanilla")
+NORM_TYPES = ("pre", "post")
+CROSS_ATTENTION_TYPES = ("standard", "mat")
 
 
 @dataclass
@@ -85,6 +95,8 @@ class TransformerConfig:
     max_len: int = 64  # default decoder cache length (tokens) of init_cache; forward accepts any length
     mlp_ratio: int = 4  # vanilla MLP hidden width = mlp_ratio·d_m
     delight_ffn_reduction: int = 4  # DeLighT light FFN hidden width = d_m / delight_ffn_reduction
+    norm: str = "pre"  # "pre" | "post" (MAT's post-LN blocks; vanilla only)
+    cross_attention: str = "standard"  # "standard" | "mat" (MAT's decoder second attention; vanilla only)
 
     def __post_init__(self) -> None:
         self.validate()
@@ -93,6 +105,17 @@ class TransformerConfig:
         """Raise ``ValueError`` if the configuration cannot build blocks."""
         if self.block not in BLOCK_TYPES:
             raise ValueError(f"Unknown transformer block {self.block!r}: expected one of {BLOCK_TYPES}")
+        if self.norm not in NORM_TYPES:
+            raise ValueError(f"Unknown transformer norm {self.norm!r}: expected one of {NORM_TYPES}")
+        if self.cross_attention not in CROSS_ATTENTION_TYPES:
+            raise ValueError(
+                f"Unknown transformer cross_attention {self.cross_attention!r}: expected one of {CROSS_ATTENTION_TYPES}"
+            )
+        if self.block == "delight" and (self.norm != "pre" or self.cross_attention != "standard"):
+            raise ValueError(
+                f"norm={self.norm!r} and cross_attention={self.cross_attention!r} are MAT's options of the vanilla block: "
+                "DeLighT blocks support only norm='pre' and cross_attention='standard'"
+            )
         if self.d_model <= 0 or self.n_blocks <= 0 or self.max_len <= 0:
             raise ValueError(f"d_model, n_blocks and max_len must be positive, got {self}")
         if self.block == "vanilla" and (self.n_head <= 0 or self.d_model % self.n_head):
@@ -338,6 +361,17 @@ class _CrossAttentionCache:
     values: Tensor  # (B, nh*n, d_out): V W_o^T per head + b_o / nh
 
 
+@dataclass
+class _MatCrossAttentionCache:
+    """MAT's decoder cross-attention: queries from the per-token encoder rows, keys/values from the action stream."""
+
+    kv: Tensor  # (B, nh, max_len, hs + d_out): per slot the key and the value times the head's output projection
+    keys_t: Tensor  # (B*nh, hs, max_len) view of kv
+    values: Tensor  # (B, nh*max_len, d_out) view of kv
+    queries: Tensor  # (B*nh, L_q, hs): scaled queries of every token, projected from its agent's encoder row
+    residual: Tensor  # (B, L_q, d_out): the per-token encoder rows (the residual stream of this sublayer)
+
+
 class SelfAttention(nn.Module):
     """Multi-head self-attention, causal (decoder) or bidirectional (encoder)."""
 
@@ -435,9 +469,10 @@ class CrossAttention(nn.Module):
         self.c_proj = nn.Linear(d_attn, d_out)
         self.resid_dropout = nn.Dropout(dropout)
 
-    def forward(self, x: Tensor, memory: Tensor) -> Tensor:
+    def forward(self, x: Tensor, memory: Tensor, causal: bool = False) -> Tensor:
         """:param x: (B, T, d_q)
         :param memory: (B, n, d_kv)
+        :param causal: query t attends only to memory rows <= t (MAT's decoder: memory is the action stream, n = T)
         :return: (B, T, d_out)
         """
         b, t, _ = x.shape
@@ -445,7 +480,7 @@ class CrossAttention(nn.Module):
         q = self.q_proj(x).view(b, t, nh, hs).transpose(1, 2)  # (B, nh, T, hs)
         k, v = self.kv_proj(memory).split(self.d_attn, dim=2)
         k, v = (u.view(b, -1, nh, hs).transpose(1, 2) for u in (k, v))  # (B, nh, n, hs)
-        y = F.scaled_dot_product_attention(q, k, v, dropout_p=self.dropout if self.training else 0.0)
+        y = F.scaled_dot_product_attention(q, k, v, dropout_p=self.dropout if self.training else 0.0, is_causal=causal)
         y = y.transpose(1, 2).reshape(b, t, self.d_attn)  # (B, T, d_attn)
         return self.resid_dropout(self.c_proj(y))
 
@@ -482,6 +517,52 @@ class CrossAttention(nn.Module):
             b = x.shape[0]
             att = att.view(b, self.n_head, -1).softmax(dim=-1).view(b, 1, -1)  # softmax per head
         return torch.baddbmm(x, att, cache.values)  # (B, 1, d_out)
+
+    def kv_step_projection(self) -> tuple[Tensor, Tensor]:
+        """One linear map from a key/value input to, per head, [k, v W_o,h^T + b_o/nh] (MAT's causal form).
+
+        :return: weight (nh·(hs + d_out), d_kv) and bias (nh·(hs + d_out),)
+        """
+        nh, hs, d_out = self.n_head, self.d_attn // self.n_head, self.d_out
+        w_k, w_v = self.kv_proj.weight.split(self.d_attn)  # (d_attn, d_kv) each
+        b_k, b_v = self.kv_proj.bias.split(self.d_attn)
+        d_kv = w_k.shape[1]
+        w_o = self.c_proj.weight.view(d_out, nh, hs).transpose(0, 1)  # (nh, d_out, hs)
+        w_vo = torch.bmm(w_o, w_v.view(nh, hs, d_kv))  # (nh, d_out, d_kv)
+        b_vo = torch.bmm(w_o, b_v.view(nh, hs, 1)).squeeze(2) + self.c_proj.bias / nh  # (nh, d_out)
+        weight = torch.cat([w_k.view(nh, hs, d_kv), w_vo], dim=1)  # (nh, hs + d_out, d_kv)
+        bias = torch.cat([b_k.view(nh, hs), b_vo], dim=1)
+        return weight.reshape(-1, d_kv), bias.reshape(-1)
+
+    def init_step_mat(self, token_memory: Tensor, max_len: int) -> _MatCrossAttentionCache:
+        """Project the per-token queries and allocate the key/value buffer of the action stream.
+
+        :param token_memory: (B, L_q, d_q) query and residual rows, one per token
+        :param max_len: tokens the buffer holds
+        :return: the empty cache
+        """
+        b, n_q, _ = token_memory.shape
+        nh, hs = self.n_head, self.d_attn // self.n_head
+        q = self.q_proj(token_memory) * hs**-0.5  # (B, L_q, d_attn)
+        queries = q.view(b, n_q, nh, hs).transpose(1, 2).reshape(b * nh, n_q, hs)
+        kv = token_memory.new_zeros(b, nh, max_len, hs + self.d_out)
+        keys_t = kv[..., :hs].view(b * nh, max_len, hs).transpose(1, 2)
+        values = kv[..., hs:].view(b, nh * max_len, self.d_out)
+        return _MatCrossAttentionCache(kv, keys_t, values, queries, token_memory)
+
+    def step_mat(self, kvp: Tensor, cache: _MatCrossAttentionCache, t: int, mask_row: Tensor) -> Tensor:
+        """Token t's encoder row attends to the action stream at positions <= t; the result joins that row.
+
+        :param kvp: (B, nh·(hs + d_out)) token t's action-stream input mapped by :meth:`kv_step_projection`
+        :param cache: buffer holding tokens < t; token t's key and value are written into slot t
+        :param t: position of the token
+        :param mask_row: (max_len,) additive mask, 0 up to t and -inf after
+        :return: (B, 1, d_out) token_memory[:, t] + attention output
+        """
+        b, nh = kvp.shape[0], self.n_head
+        cache.kv.select(2, t).copy_(kvp.view(b, nh, -1))
+        att = torch.baddbmm(mask_row, cache.queries[:, t : t + 1], cache.keys_t).softmax(dim=-1)  # (B*nh, 1, max_len)
+        return torch.baddbmm(cache.residual[:, t : t + 1], att.view(b, 1, -1), cache.values)  # (B, 1, d_out)
 
 
 class MLP(nn.Module):
@@ -543,6 +624,8 @@ class _FoldedBlock:
     dextra: _DExTraStepWeights | None  # DeLighT: DExTra folded with the q/k/v projection
     mlp_fc_weight: Tensor  # (d_m, d_hidden): c_fc.weight.t()
     mlp_proj_weight: Tensor  # (d_hidden, d_m): c_proj.weight.t()
+    cross_kv_weight: Tensor | None = None  # MAT cross-attention: fused key / projected-value map (d_m, F), transposed
+    cross_kv_bias: Tensor | None = None  # (F,)
 
 
 @dataclass
@@ -551,14 +634,22 @@ class _BlockCache:
 
     weights: _FoldedBlock
     self_attn: _SelfAttentionCache
-    cross_attn: _CrossAttentionCache
+    cross_attn: _CrossAttentionCache | _MatCrossAttentionCache
 
 
 class Block(nn.Module):
-    """Pre-norm transformer block: self-attention, cross-attention (decoder only), feed-forward.
+    """Transformer block: self-attention, cross-attention (decoder only), feed-forward.
 
     DeLighT blocks feed the self-attention from a DExTra unit, attend with one head at width d_m/2 and use the light
     FFN d_m → d_m/4 → d_m; vanilla blocks attend with ``n_head`` heads at width d_m and use a 4x GELU MLP.
+
+    ``config.norm``: ``"pre"`` adds each sublayer of the normalised stream to the stream (x + f(LN(x))); ``"post"``
+    normalises after the residual sum (LN(x + f(x)), MAT's blocks). ``config.cross_attention`` (decoder):
+    ``"standard"`` attends from the token stream to the encoder output; ``"mat"`` is MAT's second decoder attention:
+    the query and the residual come from the encoder row of the token's agent (``token_memory``), the keys and values
+    from the action stream (the self-attention sublayer's output, normalised first under pre-norm), causally (token t
+    attends to action-stream positions <= t); the sublayer's output replaces the stream: ``token_memory + attn``
+    (pre) or ``LN(token_memory + attn)`` (post).
     """
 
     def __init__(self, config: TransformerConfig, index: int, causal: bool, cross: bool) -> None:
@@ -572,6 +663,8 @@ class Block(nn.Module):
         config.validate()
         d = config.d_model
         self.dextra: DExTra | None = None
+        self.post_norm = config.norm == "post"
+        self.mat_cross = cross and config.cross_attention == "mat"
         if config.block == "delight":
             depth, width_mult = delight_block_scaling(config)[index]
             self.dextra = DExTra(dextra_layout(d, depth, width_mult))
@@ -587,18 +680,32 @@ class Block(nn.Module):
         self.ln_3 = nn.LayerNorm(d)
         self.mlp = ffn
 
-    def forward(self, x: Tensor, memory: Tensor | None = None) -> Tensor:
+    def forward(self, x: Tensor, memory: Tensor | None = None, token_memory: Tensor | None = None) -> Tensor:
         """:param x: (B, T, d_m)
-        :param memory: (B, n, d_m) encoder output (decoder blocks only)
+        :param memory: (B, n, d_m) encoder output (decoder blocks with standard cross-attention)
+        :param token_memory: (B, T, d_m) the encoder row of each token's agent (decoder blocks with MAT cross-attention)
         :return: (B, T, d_m)
         """
-        h = self.ln_1(x)
-        x = x + self.attn(h if self.dextra is None else self.dextra(h))
+        if self.post_norm:
+            x = self.ln_1(x + self.attn(x))
+        else:
+            h = self.ln_1(x)
+            x = x + self.attn(h if self.dextra is None else self.dextra(h))
         if self.cross_attn is not None:
-            if memory is None:
-                raise ValueError("a decoder block needs the encoder output `memory`")
-            x = x + self.cross_attn(self.ln_2(x), memory)
-        return x + self.mlp(self.ln_3(x))
+            if self.mat_cross:
+                if token_memory is None or token_memory.shape != x.shape:
+                    shape = None if token_memory is None else tuple(token_memory.shape)
+                    raise ValueError(
+                        f"MAT cross-attention needs `token_memory` of the tokens' shape {tuple(x.shape)}, got {shape}"
+                    )
+                x = token_memory + self.cross_attn(token_memory, x if self.post_norm else self.ln_2(x), causal=True)
+                if self.post_norm:
+                    x = self.ln_2(x)
+            else:
+                if memory is None:
+                    raise ValueError("a decoder block needs the encoder output `memory`")
+                x = self.ln_2(x + self.cross_attn(x, memory)) if self.post_norm else x + self.cross_attn(self.ln_2(x), memory)
+        return self.ln_3(x + self.mlp(x)) if self.post_norm else x + self.mlp(self.ln_3(x))
 
     def fold(self) -> _FoldedBlock:
         """Fold the linear maps of the q/k/v path (DExTra included) for one-token steps.
@@ -607,24 +714,37 @@ class Block(nn.Module):
         """
         w, b = self.attn.step_projection()
         mlp = (self.mlp.c_fc.weight.t(), self.mlp.c_proj.weight.t())
-        if self.dextra is None:
-            return _FoldedBlock(w.t(), b, None, *mlp)
-        return _FoldedBlock(None, None, self.dextra.step_weights(w, b), *mlp)
+        if self.dextra is not None:
+            return _FoldedBlock(None, None, self.dextra.step_weights(w, b), *mlp)
+        if self.mat_cross:
+            assert self.cross_attn is not None
+            w_kv, b_kv = self.cross_attn.kv_step_projection()
+            return _FoldedBlock(w.t(), b, None, *mlp, cross_kv_weight=w_kv.t(), cross_kv_bias=b_kv)
+        return _FoldedBlock(w.t(), b, None, *mlp)
 
-    def init_step(self, memory: Tensor, max_len: int, weights: _FoldedBlock) -> _BlockCache:
-        """Fold the encoder output into the cross-attention and allocate the key/value buffer.
+    def init_step(
+        self, memory: Tensor, max_len: int, weights: _FoldedBlock, token_memory: Tensor | None = None
+    ) -> _BlockCache:
+        """Fold the encoder output into the cross-attention and allocate the key/value buffer(s).
 
         :param memory: (B, n, d_m) encoder output
         :param max_len: tokens the buffer holds
         :param weights: from :meth:`fold`
+        :param token_memory: (B, L, d_m) the encoder row of each token's agent (MAT cross-attention only)
         :return: the block's cache
         """
         if self.cross_attn is None:
             raise ValueError("only decoder blocks (cross=True) decode incrementally")
+        if self.mat_cross:
+            if token_memory is None:
+                raise ValueError("MAT cross-attention needs `token_memory` (B, L, d_m) to decode incrementally")
+            cross: _CrossAttentionCache | _MatCrossAttentionCache = self.cross_attn.init_step_mat(token_memory, max_len)
+        else:
+            cross = self.cross_attn.init_step(memory)
         return _BlockCache(
             weights=weights,
             self_attn=self.attn.init_step(memory.shape[0], max_len, memory),
-            cross_attn=self.cross_attn.init_step(memory),
+            cross_attn=cross,
         )
 
     def step(self, x: Tensor, cache: _BlockCache, t: int, mask_row: Tensor) -> Tensor:
@@ -637,16 +757,35 @@ class Block(nn.Module):
         :return: (B, 1, d_m)
         """
         b, w = x.shape[0], cache.weights
-        h = _layer_norm(self.ln_1, x).view(b, -1)  # (B, d_m)
+        post = self.post_norm
+        h = (x if post else _layer_norm(self.ln_1, x)).view(b, -1)  # (B, d_m)
         qkv = torch.addmm(w.qkv_bias, h, w.qkv_weight) if w.dextra is None else self.dextra.step(h, w.dextra)
         x = self.attn.step(x, qkv, cache.self_attn, t, mask_row)
-        x = self.cross_attn.step(x, _layer_norm(self.ln_2, x), cache.cross_attn)
+        if post:
+            x = _layer_norm(self.ln_1, x)
+        if self.mat_cross:
+            kv_in = (x if post else _layer_norm(self.ln_2, x)).view(b, -1)
+            kvp = torch.addmm(w.cross_kv_bias, kv_in, w.cross_kv_weight)
+            x = self.cross_attn.step_mat(kvp, cache.cross_attn, t, mask_row)
+            if post:
+                x = _layer_norm(self.ln_2, x)
+        elif post:
+            x = _layer_norm(self.ln_2, self.cross_attn.step(x, x, cache.cross_attn))
+        else:
+            x = self.cross_attn.step(x, _layer_norm(self.ln_2, x), cache.cross_attn)
+        if post:
+            h = self.mlp.step(x.view(b, -1), w.mlp_fc_weight, w.mlp_proj_weight)  # (B, d_m)
+            return _layer_norm(self.ln_3, x + h.unsqueeze(1))
         h = self.mlp.step(_layer_norm(self.ln_3, x).view(b, -1), w.mlp_fc_weight, w.mlp_proj_weight)  # (B, d_m)
         return x + h.unsqueeze(1)
 
 
 class Encoder(nn.Module):
-    """Bidirectional self-attention blocks over the agents of a team, then a LayerNorm."""
+    """Bidirectional self-attention blocks over the agents of a team, then a LayerNorm.
+
+    Post-LN (``config.norm == "post"``, MAT's layout): the LayerNorm ``ln_f`` is applied to the input instead (the
+    last block's output is normalised already).
+    """
 
     def __init__(self, config: TransformerConfig) -> None:
         """:param config: sizes and block type"""
@@ -660,9 +799,12 @@ class Encoder(nn.Module):
         """:param x: (B, n, d_m) agent embeddings
         :return: (B, n, d_m) representations
         """
+        post = self.config.norm == "post"
+        if post:
+            x = self.ln_f(x)
         for block in self.blocks:
             x = block(x)
-        return self.ln_f(x)
+        return x if post else self.ln_f(x)
 
 
 @dataclass
@@ -680,13 +822,16 @@ class DecoderCache:
     mask: Tensor  # (max_len, max_len) additive causal mask: 0 on and below the diagonal, -inf above
     max_len: int  # tokens the buffers hold
     pos: int = 0  # position of the next token to decode
+    limit: int | None = None  # tokens that can be decoded (max_len, or fewer rows of token_memory); None: max_len
 
 
 class Decoder(nn.Module):
     """Causal self-attention + attention to the encoder output + FFN per block, then a LayerNorm.
 
     ``forward`` is the teacher-forced pass over all tokens; ``init_cache`` and ``step`` decode one token at a time
-    with the same result.
+    with the same result. Post-LN (``config.norm == "post"``): ``ln_f`` normalises the input instead of the output,
+    as in MAT. With ``config.cross_attention == "mat"`` every call also takes ``token_memory`` (B, L, d_m): for each
+    token, the encoder row of the agent it decides for (see :class:`Block`).
     """
 
     def __init__(self, config: TransformerConfig) -> None:
@@ -697,14 +842,26 @@ class Decoder(nn.Module):
         self.blocks = nn.ModuleList(Block(config, i, causal=True, cross=True) for i in range(config.n_blocks))
         self.ln_f = nn.LayerNorm(config.d_model)
 
-    def forward(self, x: Tensor, memory: Tensor) -> Tensor:
+    @property
+    def needs_token_memory(self) -> bool:
+        """Whether ``forward`` and ``init_cache`` need ``token_memory`` (MAT cross-attention)."""
+        return self.config.cross_attention == "mat"
+
+    def forward(self, x: Tensor, memory: Tensor, token_memory: Tensor | None = None) -> Tensor:
         """:param x: (B, L, d_m) token inputs (token t's input encodes token t−1's choice)
         :param memory: (B, n, d_m) encoder output
+        :param token_memory: (B, L, d_m) the encoder row of each token's agent; needed by MAT cross-attention only
+            (its first L rows are used when it is longer than x)
         :return: (B, L, d_m); output t depends on inputs <= t only
         """
+        post = self.config.norm == "post"
+        if token_memory is not None and self.needs_token_memory:
+            token_memory = token_memory[:, : x.shape[1]]
+        if post:
+            x = self.ln_f(x)
         for block in self.blocks:
-            x = block(x, memory)
-        return self.ln_f(x)
+            x = block(x, memory, token_memory)
+        return x if post else self.ln_f(x)
 
     def fold_weights(self) -> DecoderWeights:
         """Fold the parameter-only matrices of :meth:`step` once, e.g. once per rollout (weights fixed while collecting).
@@ -716,19 +873,34 @@ class Decoder(nn.Module):
         """
         return DecoderWeights([block.fold() for block in self.blocks])
 
-    def init_cache(self, memory: Tensor, max_len: int | None = None, weights: DecoderWeights | None = None) -> DecoderCache:
+    def init_cache(
+        self,
+        memory: Tensor,
+        max_len: int | None = None,
+        weights: DecoderWeights | None = None,
+        token_memory: Tensor | None = None,
+    ) -> DecoderCache:
         """Prepare incremental decoding of one joint decision: call once, then :meth:`step` per token.
 
         :param memory: (B, n, d_m) encoder output
         :param max_len: tokens to decode at most (default ``config.max_len``)
         :param weights: from :meth:`fold_weights` with the current parameters; folded here when None
+        :param token_memory: (B, L, d_m) the encoder row of each token's agent, L >= the tokens to decode (MAT
+            cross-attention only; ignored otherwise)
         :return: an empty cache at position 0
         """
         max_len = self.config.max_len if max_len is None else max_len
         weights = self.fold_weights() if weights is None else weights
         mask = memory.new_full((max_len, max_len), float("-inf")).triu(1)
-        blocks = [block.init_step(memory, max_len, w) for block, w in zip(self.blocks, weights.blocks, strict=True)]
-        return DecoderCache(blocks, mask, max_len)
+        if not self.needs_token_memory:
+            token_memory = None
+        elif token_memory is None:
+            raise ValueError("MAT cross-attention needs `token_memory` (B, L, d_m) to decode incrementally")
+        blocks = [
+            block.init_step(memory, max_len, w, token_memory) for block, w in zip(self.blocks, weights.blocks, strict=True)
+        ]
+        limit = max_len if token_memory is None else min(max_len, token_memory.shape[1])
+        return DecoderCache(blocks, mask, max_len, limit=limit)
 
     def step(self, x_t: Tensor, cache: DecoderCache) -> Tensor:
         """Decode token t = ``cache.pos``: equal to ``forward(x[:, :t+1], memory)[:, t:t+1]``.
@@ -742,8 +914,13 @@ class Decoder(nn.Module):
         t = cache.pos
         if t >= cache.max_len:
             raise IndexError(f"decoder cache holds {cache.max_len} tokens; pass a larger max_len to init_cache")
+        if cache.limit is not None and t >= cache.limit:
+            raise IndexError(f"token_memory has {cache.limit} rows; pass one per token to init_cache")
         mask_row = cache.mask[t]
+        post = self.config.norm == "post"
+        if post:
+            x_t = _layer_norm(self.ln_f, x_t)
         for block, block_cache in zip(self.blocks, cache.blocks, strict=True):
             x_t = block.step(x_t, block_cache, t, mask_row)
         cache.pos = t + 1
-        return _layer_norm(self.ln_f, x_t)
+        return x_t if post else _layer_norm(self.ln_f, x_t)

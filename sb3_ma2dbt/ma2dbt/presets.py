@@ -12,10 +12,13 @@ MAT        vanilla      product (one token per agent, MAT's view)  ``gae``
 Each preset only changes defaults: every argument of :class:`~sb3_ma2dbt.ma2dbt.ma2dbt.MA2DBT` can still be
 passed, and ``policy_kwargs`` given by the user override the preset's. ``MAT`` also takes the reference
 MAT code's training defaults (PKU-MARL/Multi-Agent-Transformer: lr 5e-4, clip 0.2, 15 epochs, one
-minibatch per rollout, entropy 0.01, grad-norm 10, Huber value loss with δ 10, 1 block, width 64, 1 head).
-Two of MAT's own semantics are not reproduced here: its post-LN blocks and its decoder's second attention
-(encoder output as query and residual, the action stream as keys/values); our MAT row uses the pre-norm
-vanilla blocks of MA2T with the product view, so the MAT–MA2T difference isolates the splitting.
+minibatch per rollout, entropy 0.01, grad-norm 10, Huber value loss with δ 10, 1 block, width 64, 1 head)
+and MAT's own block semantics, as ``transformer_kwargs={"norm": "post", "cross_attention": "mat"}``
+(:class:`~sb3_ma2dbt.common.transformer.TransformerConfig`): post-LN vanilla blocks, and a decoder whose
+second attention takes the encoder output of each token's agent as query and residual and the action stream
+as keys/values (causally). These options run on the torch decoding path (the compiled path declines them).
+Passing ``transformer_kwargs`` merges with the preset's (the user's keys win), so
+``transformer_kwargs={"norm": "pre", "cross_attention": "standard"}`` gives MA2T's blocks with the product view.
 """
 
 from __future__ import annotations
@@ -28,8 +31,11 @@ __all__ = ["MA2DT", "MA2T", "MAT"]
 
 
 def _merge(preset: dict[str, Any], given: dict[str, Any] | None) -> dict[str, Any]:
-    """The preset's policy kwargs overridden by the user's."""
-    return {**preset, **(given or {})}
+    """The preset's policy kwargs overridden by the user's (``transformer_kwargs`` merged key by key)."""
+    merged = {**preset, **(given or {})}
+    if "transformer_kwargs" in preset and given and given.get("transformer_kwargs") is not None:
+        merged["transformer_kwargs"] = {**preset["transformer_kwargs"], **given["transformer_kwargs"]}
+    return merged
 
 
 class MA2DT(MA2DBT):
@@ -71,12 +77,13 @@ class MA2T(MA2DT):
 
 
 class MAT(MA2DT):
-    """MAT (Wen et al., NeurIPS 2022): one token per agent over the product of its sub-actions, vanilla blocks, GAE.
+    """MAT (Wen et al., NeurIPS 2022): one token per agent over the product of its sub-actions, MAT's blocks, GAE.
 
     :param policy: the policy or an env id (see :class:`MA2DBT`)
     :param env: the env (see :class:`MA2DBT`)
     :param baseline: the advantage (``"gae"`` for this row)
-    :param policy_kwargs: policy options, over the preset's vanilla / product view / width 64 / 1 block / 1 head
+    :param policy_kwargs: policy options, over the preset's vanilla / product view / width 64 / 1 block / 1 head /
+        post-LN / MAT cross-attention (``transformer_kwargs`` are merged key by key)
     :param learning_rate: MAT's 5e-4
     :param n_epochs: MAT's 15
     :param batch_size: None (MAT's one minibatch): the whole rollout, ``n_steps × n_envs``
@@ -92,6 +99,7 @@ class MAT(MA2DT):
         "d_model": 64,
         "n_blocks": 1,
         "n_head": 1,
+        "transformer_kwargs": {"norm": "post", "cross_attention": "mat"},
     }
 
     def __init__(
