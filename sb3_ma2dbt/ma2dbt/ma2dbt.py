@@ -75,8 +75,10 @@ class MA2DBT(RefuseForeignZips, OnPolicyAlgorithm):
         (eq. 19 with Q conditioned on the earlier tokens: unbiased for an autoregressive policy) or
         ``"optimal"`` (eq. 21). The default is the one that measured best so far: on
         ``CoordinationGame-v0(n_contexts=1, trap=False)``, 3000 team-steps, seeds 0–2, ``gae`` reached the
-        optimum in 3/3 runs, ``counterfactual`` in 0/3 (2/3 with ``critic_learning_rate=1e-3``): the critic
-        lags the actor at small budgets (``docs/results/coordination.md``). The escort-env comparison is open.
+        optimum in 3/3 runs, ``counterfactual`` in 0/3 (2/3 with ``critic_learning_rate=1e-3``); on
+        ``GoTogether-v0``, 8192 decisions, seeds 0–2, ``gae`` returned −4.0 ± 1.8 against −29 to −59 for the
+        critic baselines (random −78.7; ``docs/results/baseline_choice.md``): the critic lags the actor at small
+        budgets. The escort-env comparison is still to run.
     :param critic_learning_rate: learning rate of the Q critic's own Adam (the paper: 1e-4)
     :param critic_lambda: λ of the critic's TD(λ) targets (pymarl's COMA: 0.8)
     :param critic_tau: Polyak coefficient of the target critic, applied after **every critic optimizer
