@@ -154,6 +154,7 @@ class TeamEnv(gym.Env):
             self.metadata["render_fps"] = par_metadata["render_fps"]
 
         self._alive = np.ones(self.n_agents, dtype=np.float32)
+        self._mask_size = int(self.nvec_agent.sum())
         self._masks = np.ones(int(self.nvec_agent.sum()) * self.n_agents, dtype=bool)
         self.provides_action_masks = False
         self._sub_of_flat = np.repeat(np.arange(self.n_sub * self.n_agents), np.tile(self.nvec_agent, self.n_agents))
@@ -162,9 +163,14 @@ class TeamEnv(gym.Env):
     # ------------------------------------------------------------------ helpers
     def _stack_obs(self, obs: dict[str, Any]) -> np.ndarray:
         out = np.zeros((self.n_agents, self.obs_dim), dtype=np.float32)
-        for i, agent in enumerate(self.possible_agents):
-            if agent in obs and self._alive[i] > 0:
-                out[i] = np.asarray(obs[agent], dtype=np.float32).reshape(-1)
+        shape = (self.obs_dim,)
+        for i, (agent, alive) in enumerate(zip(self.possible_agents, self._alive.tolist())):
+            if alive > 0 and agent in obs:
+                row = obs[agent]
+                if type(row) is np.ndarray and row.shape == shape:
+                    out[i] = row  # the common case: a flat row (float32 or not), cast on assignment
+                else:
+                    out[i] = np.asarray(row, dtype=np.float32).reshape(-1)
         if self.check_finite and not np.all(np.isfinite(out)):
             bad = [self.possible_agents[i] for i in np.where(~np.isfinite(out).all(axis=1))[0]]
             raise ValueError(f"The env returned NaN or infinite observations for agents {bad}.")
@@ -176,7 +182,7 @@ class TeamEnv(gym.Env):
         :param infos: the per-agent infos of this step
         :param live: the agents whose observation is real (at a time limit, the truncated agents still are)
         """
-        size = int(self.nvec_agent.sum())
+        size = self._mask_size
         masks = np.ones(size * self.n_agents, dtype=bool)
         for i, agent in enumerate(self.possible_agents):
             info = infos.get(agent, {})
@@ -184,7 +190,15 @@ class TeamEnv(gym.Env):
             self._alive[i] = float(alive)
             block = slice(i * size, (i + 1) * size)
             if "action_mask" in info:
-                mask = np.asarray(info["action_mask"], dtype=bool).reshape(-1)
+                mask = info["action_mask"]
+                if type(mask) is np.ndarray and mask.shape == (size,) and mask.dtype.kind in "biu":
+                    masks[block] = mask  # the common case: nonzero -> True, as np.asarray(mask, dtype=bool)
+                    self.provides_action_masks = True
+                    if not alive:
+                        masks[block] = False
+                        masks[block][self._first_option[i * self.n_sub : (i + 1) * self.n_sub] - i * size] = True
+                    continue
+                mask = np.asarray(mask, dtype=bool).reshape(-1)
                 if mask.shape != (size,):
                     raise ValueError(f"Agent {agent!r}: action_mask has shape {mask.shape}, expected ({size},).")
                 masks[block] = mask
@@ -253,18 +267,18 @@ class TeamEnv(gym.Env):
                 f"[0, {self.nvec_agent[j] - 1}]."
             )
         live = set(self.par_env.agents)
-        actions = {
-            agent: (int(per_agent[i, 0]) if self._discrete_agents else per_agent[i].copy())
-            for i, agent in enumerate(self.possible_agents)
-            if agent in live
-        }
+        if self._discrete_agents:
+            actions = {agent: int(a) for agent, a in zip(self.possible_agents, per_agent[:, 0].tolist()) if agent in live}
+        else:
+            # Rows of the fresh per_agent array: every agent gets its own (non-overlapping) action array.
+            actions = {agent: row for agent, row in zip(self.possible_agents, per_agent) if agent in live}
         obs, rewards, terminations, truncations, infos = self.par_env.step(actions)
-        agent_rewards = np.zeros(self.n_agents, dtype=np.float32)
-        for i, agent in enumerate(self.possible_agents):
-            agent_rewards[i] = float(rewards.get(agent, 0.0))
-        received = [float(r) for r in rewards.values()]
-        if received:
-            reward = float(np.mean(received)) if self.reward_mode == "mean" else float(np.sum(received))
+        agent_rewards = np.array([float(rewards.get(agent, 0.0)) for agent in self.possible_agents], dtype=np.float32)
+        received = np.array([float(r) for r in rewards.values()], dtype=np.float64)
+        if received.size:
+            # np.mean / np.sum of the list, without their Python wrappers (the same reduction).
+            total = np.add.reduce(received)
+            reward = float(total / received.size) if self.reward_mode == "mean" else float(total)
         else:
             reward = 0.0
         stepped = list(actions)

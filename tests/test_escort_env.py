@@ -173,6 +173,49 @@ def test_determinism_per_seed():
     assert not np.allclose(layout_a, layout_c)
 
 
+def _reference_state(env):
+    """``state()`` computed from scratch (the layout of the module docstring), to pin the buffered one."""
+    cfg, n, r, diag = env.cfg, env.n_agents, env.cfg.n_radars, env.map_diagonal_km
+    uav = np.zeros((n, 9 + r))
+    uav[:, 0:2] = env.uav_pos / diag
+    scan = np.radians(env.scan_dir)
+    uav[:, 2], uav[:, 3] = np.sin(scan), np.cos(scan)
+    uav[:, 4], uav[:, 5] = env.alive, env.speed / max(cfg.uav_speeds_kms)
+    uav[:, 6], uav[:, 7], uav[:, 8] = env.jam_power / max(cfg.jam_powers_w), env.tracked, env.warned
+    uav[:, 9:] = env.jam_effective
+    rad = np.zeros((r, 13))
+    rad[:, 0:2] = env.radar_pos / diag
+    rad[np.arange(r), 2 + env.radar_band] = 1.0
+    rad[:, 5], rad[:, 6], rad[:, 7], rad[:, 8] = env.covers, env.located, env.band_known, env.ranked
+    rad[:, 9] = np.minimum(env.captures / cfg.captures_for_band, 1.0)
+    rad[:, 10], rad[:, 11] = env.jam_effect, env.pd_point
+    rad[:, 12] = np.where(env.located, np.hypot(*(env.estimate - env.radar_pos).T) / diag, 0.0)
+    fire = np.zeros((cfg.n_fire_units, 3))
+    fire[:, 0:2] = env.fire_pos / diag
+    fire[:, 2] = env.fire_reload / cfg.fire_reload_s
+    bomber = np.zeros(8)
+    bomber[0:2] = env.bomber_pos / diag
+    bomber[2 + env.bomber_phase] = 1.0
+    bomber[6], bomber[7] = env.point_safe, min(env.safe_streak / cfg.release_safe_time_s, 1.0)
+    parts = [uav.ravel(), rad.ravel(), fire.ravel(), bomber, [min(env.t / env.max_cycles, 1.0)]]
+    return np.concatenate(parts).astype(np.float32)
+
+
+@pytest.mark.parametrize("kwargs", [{}, {"level": "jam3", "n_agents": 3}])
+def test_buffered_state_and_fast_lookup_match_the_reference(kwargs):
+    """The step's speed-ups (preallocated state buffer, errstate-free eq. 7 lookup) change no value."""
+    env = parallel_env(**kwargs)
+    rng = np.random.default_rng(3)
+    env.reset(seed=3)
+    for t in range(600):
+        if not env.agents:
+            env.reset(seed=t)
+        np.testing.assert_array_equal(env.state(), _reference_state(env))
+        env.step({a: rng.integers(0, env.nvec) for a in env.agents})
+    s = np.geomspace(1e-5, 1e6, 500)
+    np.testing.assert_array_equal(env._pd_positive(s), env.pd_from_sjr(s))
+
+
 def test_team_reward_is_shared_and_metrics_at_the_end():
     env = parallel_env(max_cycles=120)
     last = None

@@ -391,6 +391,7 @@ class EscortEnv(ParallelEnv):
                 physics.db_to_linear(cfg.jammer_loss_db),
             )
         )
+        self._inv_noise = 1.0 / self._noise
         self._threshold = float(physics.detection_threshold(cfg.pfa, cfg.n_pulses))
         # Eq. 7 as a table over S in dB (P_d depends on S alone once n_0 and Y_0 are fixed).
         self._table_db = np.arange(-40.0, 70.0 + 1e-9, 0.01)
@@ -474,6 +475,10 @@ class EscortEnv(ParallelEnv):
         with np.errstate(divide="ignore"):
             s_db = 10.0 * np.log10(sjr)
         return np.interp(s_db, self._table_db, self._table_pd)
+
+    def _pd_positive(self, sjr: NDArray[np.float64]) -> NDArray[np.float64]:
+        # pd_from_sjr for strictly positive ratios (the env's own: the signal is never zero), without the errstate.
+        return np.interp(10.0 * np.log10(sjr), self._table_db, self._table_pd)
 
     @property
     def bomber_detection_range_km(self) -> float:
@@ -586,6 +591,7 @@ class EscortEnv(ParallelEnv):
             self.captures[order] = cfg.captures_for_band
             self.estimate[order] = self.radar_pos[order]
             self._update_ranking()
+        self._init_state_buffer()
         _, _, dist_u = self._radar_picture()
         self._nearest = dist_u.min(axis=0)
         obs = self._observations()
@@ -614,6 +620,7 @@ class EscortEnv(ParallelEnv):
                 and to_start.min() >= cfg.start_clearance_km
             ):
                 self.radar_pos = pos
+                self._radar_pos_col = pos[:, None, :]
                 self.radar_band = bands.astype(np.int64)
                 self.fire_pos = fu
                 self._radar_to_point = to_point
@@ -730,7 +737,7 @@ class EscortEnv(ParallelEnv):
         m = self._m
         reward = 0.0
         if self._any_jamming:
-            m["jam_effect_sum"] += float(self.jam_effect.mean())
+            m["jam_effect_sum"] += float(np.add.reduce(self.jam_effect) / r)  # = jam_effect.mean(), without its wrapper
             per_radar = self.jam_effective.sum(axis=0)
             m["jammed_radar_steps"] += int(np.count_nonzero(per_radar))
             m["cooperative_jam_steps"] += int(np.count_nonzero(per_radar >= 2))
@@ -739,7 +746,7 @@ class EscortEnv(ParallelEnv):
         m["success"] = int(success)
 
         # Team reward.
-        nearest = dist_u.min(axis=0)
+        nearest = np.minimum.reduce(dist_u, axis=0)
         reward += self._approach_reward(nearest, self._nearest)
         self._nearest = nearest
         reward += cfg.reward_recon * newly_ranked
@@ -757,7 +764,7 @@ class EscortEnv(ParallelEnv):
         rewards = dict.fromkeys(agents, reward)
         terms = dict.fromkeys(agents, terminated)
         truncs = dict.fromkeys(agents, truncated)
-        infos = {a: {"action_mask": mk, "alive": bool(live)} for a, mk, live in zip(agents, masks, self.alive)}
+        infos = {a: {"action_mask": mk, "alive": live} for a, mk, live in zip(agents, masks, self.alive.tolist())}
         if terminated or truncated:
             metrics = self.episode_metrics()
             for a in agents:
@@ -812,7 +819,7 @@ class EscortEnv(ParallelEnv):
         targets = self._targets
         targets[1] = self.bomber_pos
         targets[2:] = self.uav_pos
-        rt = targets[None, :, :] - self.radar_pos[:, None, :]  # (r, m, 2)
+        rt = targets[None, :, :] - self._radar_pos_col  # (r, m, 2)
         dt = np.maximum(np.hypot(rt[..., 0], rt[..., 1]), 1e-2)  # (r, m)
         dt2 = dt * dt
         signal = self._signal_unit / (dt2 * dt2)
@@ -825,11 +832,11 @@ class EscortEnv(ParallelEnv):
             theta = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
             gain = physics.antenna_gain(theta, cfg.radar_beamwidth_deg, self._g_t, cfg.sidelobe_k, cfg.smooth_gain)
             weight = eff[active].T * (self._c_jam * self.jam_power[active]) / dj**2  # (r, a)
-            jam = np.einsum("rma,ra->rm", gain, weight)
-            pd = self.pd_from_sjr(signal / (self._noise + jam))
-            self.jam_effect = 1.0 - (self._noise / (self._noise + jam[:, 0])) ** 0.25
+            total = self._noise + np.einsum("rma,ra->rm", gain, weight)
+            pd = self._pd_positive(signal / total)
+            self.jam_effect = 1.0 - (self._noise / total[:, 0]) ** 0.25
         else:
-            pd = self.pd_from_sjr(signal * (1.0 / self._noise))
+            pd = self._pd_positive(signal * self._inv_noise)
             self.jam_effect = self._zero_radars
         self.pd_point = pd[:, 0]
         self.pd_bomber = pd[:, 1]
@@ -896,8 +903,9 @@ class EscortEnv(ParallelEnv):
         cfg = self.cfg
         su = self._scan_u
         # In the sector: the UAV-to-radar vector (-rel_u) within half the width of the scan direction.
-        toward = -(rel_u[..., 0] * su[:, 0] + rel_u[..., 1] * su[:, 1])
-        cap = (dist_u <= self._scan_depth) & (toward >= self._cos_half_width * dist_u) & (u < cfg.recon_probability)
+        # -(a . s) >= c d  <=>  a . s <= -(c d) (negation is exact)
+        along = rel_u[..., 0] * su[:, 0] + rel_u[..., 1] * su[:, 1]
+        cap = (dist_u <= self._scan_depth) & (along <= -(self._cos_half_width * dist_u)) & (u < cfg.recon_probability)
         if not self._all_alive:
             cap &= self.alive[None, :]
         if not np.count_nonzero(cap):
@@ -1123,23 +1131,18 @@ class EscortEnv(ParallelEnv):
         :return: a ``float32`` vector in [-1, 1]
         """
         cfg = self.cfg
-        n, r = self.n_agents, cfg.n_radars
         diag = self._map_diag
-        uav = np.zeros((n, 9 + r))
+        # Views of one preallocated buffer; the per-episode parts (radar positions and bands, covers, fire
+        # unit positions) are written by reset.
+        uav, rad, fire, bomber = self._st_uav, self._st_rad, self._st_fire, self._st_bomber
         uav[:, 0:2] = self.uav_pos / diag
-        scan = np.radians(self.scan_dir)
-        uav[:, 2] = np.sin(scan)
-        uav[:, 3] = np.cos(scan)
+        uav[:, 2:4] = self._scan_u  # sin and cos of the scan directions
         uav[:, 4] = self.alive
         uav[:, 5] = self.speed / self._speeds[-1]
         uav[:, 6] = self.jam_power / self._jam_power_max
         uav[:, 7] = self.tracked
         uav[:, 8] = self.warned
         uav[:, 9:] = self.jam_effective
-        rad = np.zeros((r, RADAR_STATE_FEATURES))
-        rad[:, 0:2] = self.radar_pos / diag
-        rad[np.arange(r), 2 + self.radar_band] = 1.0
-        rad[:, 5] = self.covers
         rad[:, 6] = self.located
         rad[:, 7] = self.band_known
         rad[:, 8] = self.ranked
@@ -1147,16 +1150,33 @@ class EscortEnv(ParallelEnv):
         rad[:, 10] = self.jam_effect
         rad[:, 11] = self.pd_point
         rad[:, 12] = np.where(self.located, np.hypot(*(self.estimate - self.radar_pos).T) / diag, 0.0)
-        fire = np.zeros((cfg.n_fire_units, FIRE_STATE_FEATURES))
-        fire[:, 0:2] = self.fire_pos / diag
         fire[:, 2] = self.fire_reload / cfg.fire_reload_s
-        bomber = np.zeros(BOMBER_STATE_FEATURES)
         bomber[0:2] = self.bomber_pos / diag
+        bomber[2:6] = 0.0
         bomber[2 + self.bomber_phase] = 1.0
         bomber[6] = self.point_safe
         bomber[7] = min(self.safe_streak / cfg.release_safe_time_s, 1.0)
-        parts = [uav.ravel(), rad.ravel(), fire.ravel(), bomber, [min(self.t / self.max_cycles, 1.0)]]
-        return np.concatenate(parts).astype(np.float32)
+        self._st_buf[-1] = min(self.t / self.max_cycles, 1.0)
+        return self._st_buf.astype(np.float32)
+
+    def _init_state_buffer(self) -> None:
+        """Allocate the state buffer and write its per-episode parts (called by reset)."""
+        cfg = self.cfg
+        n, r, f = self.n_agents, cfg.n_radars, cfg.n_fire_units
+        buf = np.zeros(self.state_dim)
+        a = n * (9 + r)
+        b = a + r * RADAR_STATE_FEATURES
+        c = b + f * FIRE_STATE_FEATURES
+        self._st_buf = buf
+        self._st_uav = buf[:a].reshape(n, 9 + r)
+        self._st_rad = buf[a:b].reshape(r, RADAR_STATE_FEATURES)
+        self._st_fire = buf[b:c].reshape(f, FIRE_STATE_FEATURES)
+        self._st_bomber = buf[c : c + BOMBER_STATE_FEATURES]
+        diag = self._map_diag
+        self._st_rad[:, 0:2] = self.radar_pos / diag
+        self._st_rad[np.arange(r), 2 + self.radar_band] = 1.0
+        self._st_rad[:, 5] = self.covers
+        self._st_fire[:, 0:2] = self.fire_pos / diag
 
     def episode_metrics(self) -> dict[str, float]:
         """The episode's metrics so far (paper Table 1, thesis Table 6-2; see the module docstring).

@@ -196,7 +196,9 @@ def cross_locate_units(
     s1 = (dx * by - dy * bx) * inv
     s2 = (dx * ay - dy * ax) * inv
     valid = (dot <= cos_min_angle) & (dot >= cos_max_angle) & (s1 > 0.0) & (s2 > 0.0) & (cross != 0.0)
-    point = np.stack([p1[..., 0] + s1 * ax, p1[..., 1] + s1 * ay], axis=-1)
+    point = np.empty((*s1.shape, 2))  # filled in place (np.stack is slow for small arrays)
+    np.add(p1[..., 0], s1 * ax, out=point[..., 0])
+    np.add(p1[..., 1], s1 * ay, out=point[..., 1])
     return point, valid
 
 
