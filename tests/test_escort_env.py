@@ -1,6 +1,5 @@
 """EscortEnv (envs/escort): PettingZoo API, spaces, masks, death masking, bad input, calibration, scripted policy."""
 
-import importlib.util
 
 import gymnasium
 import numpy as np
@@ -559,7 +558,6 @@ def test_render_rgb_array():
         assert parallel_env().render() is None
 
 
-@pytest.mark.skipif(importlib.util.find_spec("sb3_ma2dbt.team_env") is None, reason="team view not written yet")
 def test_gymnasium_team_view_passes_check_env():
     import envs  # noqa: F401 - registers the ids
     from gymnasium.utils.env_checker import check_env

@@ -23,15 +23,14 @@ import pytest
 import torch as th
 import yaml
 
-optuna = pytest.importorskip("optuna", reason="the RL Zoo workflow needs the zoo extra: pip install -e '.[zoo]'")
-pytest.importorskip("rl_zoo3", reason="the RL Zoo workflow needs the zoo extra: pip install -e '.[zoo]'")
+# The zoo extra is part of the README's test install (pip install -e ".[tests,zoo]"): a missing package fails here.
+import optuna
+from rl_zoo3 import hyperparams_opt
+from rl_zoo3 import utils as zoo_utils
 
-from rl_zoo3 import hyperparams_opt  # noqa: E402
-from rl_zoo3 import utils as zoo_utils  # noqa: E402
-
-import envs  # noqa: E402
-from sb3_ma2dbt import enjoy, evaluate, record_video, train, zoo  # noqa: E402
-from sb3_ma2dbt.zoo import ALGORITHMS, ZooInputError, build_model  # noqa: E402
+import envs
+from sb3_ma2dbt import enjoy, evaluate, record_video, train, zoo
+from sb3_ma2dbt.zoo import ALGORITHMS, ZooInputError, build_model
 
 th.set_num_threads(1)
 REPO = Path(__file__).resolve().parent.parent
@@ -47,22 +46,12 @@ TINY: dict[str, list[str]] = {
     "ippo": ["n_envs:1", "n_steps:8", "batch_size:16", "n_epochs:1"],
     "maddpg": ["n_envs:2", "learning_starts:8", "batch_size:16", "buffer_size:256", "train_freq:8"],
 }
-#: Every algorithm of the package, each skipped (with the reason) when its module does not import here.
-ALGO_PARAMS = [
-    pytest.param(name, marks=pytest.mark.skipif(name not in REGISTERED, reason=zoo.UNAVAILABLE.get(name, "")))
-    for name in ALGORITHMS
-]
+#: Every algorithm of the package (all must register: see test_every_algorithm_registers).
+ALGO_PARAMS = list(ALGORITHMS)
 
 
-def _escort_available() -> bool:
-    try:
-        import envs.escort  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
-needs_escort = pytest.mark.skipif(not _escort_available(), reason="envs.escort does not import")
+def test_every_algorithm_registers():
+    assert sorted(REGISTERED) == sorted(ALGORITHMS), zoo.UNAVAILABLE
 
 
 def _cli(module: str, *args: str, cwd: Path, timeout: float = 300) -> subprocess.CompletedProcess:
@@ -248,12 +237,11 @@ def test_train_enjoy_evaluate_record_as_commands(tmp_path: Path) -> None:
     document = json.loads((tmp_path / "logs" / f"evaluation_{ENV}.json").read_text())
     assert [e["seed"] for e in document["rows"][0]["per_episode"]] == [10_000, 10_001, 10_002]
 
-    if _escort_available():
-        result = _cli(
-            "record_video", "--scripted", "--env", "EscortEnv-v0", "--env-kwargs", "max_cycles:5", "-o", "videos", cwd=tmp_path
-        )
-        assert result.returncode == 0, result.stderr[-2000:]
-        assert "(6 frames" in result.stdout and (tmp_path / "videos" / "scripted-EscortEnv-v0-seed0.mp4").stat().st_size > 0
+    result = _cli(
+        "record_video", "--scripted", "--env", "EscortEnv-v0", "--env-kwargs", "max_cycles:5", "-o", "videos", cwd=tmp_path
+    )
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert "(6 frames" in result.stdout and (tmp_path / "videos" / "scripted-EscortEnv-v0-seed0.mp4").stat().st_size > 0
 
 
 def test_bad_algorithm_is_one_line_and_exit_status_1(tmp_path: Path) -> None:
@@ -367,7 +355,6 @@ def test_bad_inputs_are_one_line_errors(runs: Path, tmp_path: Path, capsys: pyte
 
 
 # ---------------------------------------------------------------------------------------------- escort metrics
-@needs_escort
 def test_escort_table_has_the_papers_metrics_and_the_scripted_row(tmp_path: Path) -> None:
     """An (untrained) MA2DBT zip next to the scripted policy on the escort env: every Table 1 column, both rows;
     the scripted row, driven through the team view, equals the ParallelEnv's own episode loop."""
@@ -407,7 +394,6 @@ def test_escort_table_has_the_papers_metrics_and_the_scripted_row(tmp_path: Path
         assert {k: episode[k] for k in reference} == reference
 
 
-@needs_escort
 @pytest.mark.slow
 def test_every_algorithm_trains_and_is_evaluated_on_the_escort_env(tmp_path: Path) -> None:
     folder = tmp_path / "logs"

@@ -23,6 +23,7 @@ import sys
 import time
 
 import numpy as np
+import torch
 
 from sb3_ma2dbt.info import markdown
 
@@ -157,12 +158,7 @@ def main(argv: list[str] | None = None) -> str:
     parser.add_argument("--first-seed", type=int, default=10_000)
     parser.add_argument("--out", default="docs/results/escort_env.md")
     args = parser.parse_args(argv)
-    try:
-        import torch
-
-        torch.set_num_threads(1)
-    except ImportError:
-        pass
+    torch.set_num_threads(1)
 
     load_before = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     op_us = small_op_microseconds()
