@@ -17,6 +17,9 @@ State space            ``Box(-1, 1, (6 * 16 + 7 * 13 + 2 * 3 + 8 + 1,), float32)
 Parallel API           yes; ``state()`` for centralised critics
 Render modes           ``"rgb_array"`` (matplotlib map), ``"human"``
 Gymnasium id           ``EscortEnv-v0`` (team view, see :mod:`envs`)
+Compiled step          ``fast=None`` (default): the step compiled in C when a C compiler is
+                       found (:mod:`envs.escort.fast_step`, same trajectories), else numpy;
+                       ``fast=False``: numpy; ``fast=True``: compiled or ``RuntimeError``
 =====================  ==========================================================
 
 Map and time
@@ -232,7 +235,7 @@ from gymnasium.utils import seeding
 from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
-from envs.escort import physics
+from envs.escort import fast_step, physics
 from envs.escort.config import EscortConfig
 
 #: Level name -> number of pre-known radars (``None``: none, reconnaissance on).
@@ -263,6 +266,10 @@ class EscortEnv(ParallelEnv):
     :param max_cycles: episode length in steps (truncation)
     :param render_mode: ``None``, ``"rgb_array"`` or ``"human"``
     :param config: a whole :class:`EscortConfig`; keyword arguments override its fields
+    :param fast: the step's implementation: ``None`` (default) the compiled step of :mod:`envs.escort.fast_step`
+        when it can be built (a C compiler is found; else numpy, with one warning), ``False`` the numpy step,
+        ``True`` the compiled step or ``RuntimeError``. Both give the same trajectories; in the compiled one the
+        state arrays (``uav_pos``, ``alive``, ...) are updated in place, so copy one to keep a snapshot
     :param scenario: any field of :class:`EscortConfig` (every number of the scenario)
     """
 
@@ -281,6 +288,7 @@ class EscortEnv(ParallelEnv):
         max_cycles: int = 1000,
         render_mode: str | None = None,
         config: EscortConfig | None = None,
+        fast: bool | None = None,
         **scenario: Any,
     ) -> None:
         if level not in LEVELS:
@@ -341,6 +349,32 @@ class EscortEnv(ParallelEnv):
         self.np_random, self._seed = seeding.np_random(None)
         self._seeded = False
         self._renderer: Any = None
+        self._fast: fast_step.FastStep | None = None
+        if fast is not False:
+            lib = fast_step.load_library()
+            if lib is None and fast:
+                raise RuntimeError(f"fast=True: the compiled step could not be built ({fast_step.load_error()})")
+            if lib is not None:
+                self._fast = fast_step.FastStep(self, lib)
+
+    @property
+    def fast(self) -> bool:
+        """Whether this env steps with the compiled kernel (see the ``fast`` argument)."""
+        return self._fast is not None
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_fast"] = self._fast is not None  # the kernel's address table is rebuilt on unpickling
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        if "_st_buf" in state:
+            self._bind_state_views()
+        lib = fast_step.load_library() if state["_fast"] else None
+        self._fast = fast_step.FastStep(self, lib) if lib is not None else None
+        if self._fast is not None and hasattr(self, "uav_pos"):
+            self._fast.bind()
 
     # ------------------------------------------------------------------------------------------
     # spaces
@@ -594,6 +628,8 @@ class EscortEnv(ParallelEnv):
         self._init_state_buffer()
         _, _, dist_u = self._radar_picture()
         self._nearest = dist_u.min(axis=0)
+        if self._fast is not None:
+            self._fast.bind()  # the compiled step takes over the state (same values, its own buffers)
         obs = self._observations()
         masks = self._action_masks()
         infos = {a: {"action_mask": mk, "alive": True} for a, mk in zip(self.agents, masks)}
@@ -684,8 +720,36 @@ class EscortEnv(ParallelEnv):
         :raises KeyError: if the agents named do not match ``self.agents``
         :raises ValueError: if an action is outside its space or of the wrong shape
         """
-        cfg = self.cfg
         act = self._parse_actions(actions)
+        if self._fast is not None:
+            reward, terminated, truncated = self._fast.step(act)
+            obs = dict(zip(self.possible_agents, self._fast.obs.copy()))
+            masks = self._fast.mask.copy()
+        else:
+            obs, masks, reward, terminated, truncated = self._step_numpy(act)
+        agents = self.agents
+        rewards = dict.fromkeys(agents, reward)
+        terms = dict.fromkeys(agents, terminated)
+        truncs = dict.fromkeys(agents, truncated)
+        infos = {a: {"action_mask": mk, "alive": live} for a, mk, live in zip(agents, masks, self.alive.tolist())}
+        if terminated or truncated:
+            metrics = self.episode_metrics()
+            for a in agents:
+                infos[a]["episode_metrics"] = dict(metrics)
+            self.agents = []
+        if self.render_mode == "human":
+            self.render()
+        return obs, rewards, terms, truncs, infos
+
+    def _step_numpy(
+        self, act: NDArray[np.int64]
+    ) -> tuple[dict[str, NDArray[np.float32]], NDArray[np.int8], float, bool, bool]:
+        """The step after the action checks, in numpy (the reference of the compiled step).
+
+        :param act: the checked actions ``(n, len(nvec))``
+        :return: observations, action masks ``(n, sum(nvec))``, team reward, terminated, truncated
+        """
+        cfg = self.cfg
         r, n = cfg.n_radars, self.n_agents
         all_alive = self._all_alive
         self.t += 1
@@ -758,21 +822,7 @@ class EscortEnv(ParallelEnv):
 
         terminated = success or not self._any_alive
         truncated = (not terminated) and self.t >= self.max_cycles
-        obs = self._observations()
-        masks = self._action_masks()
-        agents = self.agents
-        rewards = dict.fromkeys(agents, reward)
-        terms = dict.fromkeys(agents, terminated)
-        truncs = dict.fromkeys(agents, truncated)
-        infos = {a: {"action_mask": mk, "alive": live} for a, mk, live in zip(agents, masks, self.alive.tolist())}
-        if terminated or truncated:
-            metrics = self.episode_metrics()
-            for a in agents:
-                infos[a]["episode_metrics"] = dict(metrics)
-            self.agents = []
-        if self.render_mode == "human":
-            self.render()
-        return obs, rewards, terms, truncs, infos
+        return self._observations(), self._action_masks(), reward, terminated, truncated
 
     def _decode_jamming(self, act: NDArray[np.int64]) -> None:
         c = self._col_jam
@@ -1093,7 +1143,7 @@ class EscortEnv(ParallelEnv):
         return dict(zip(self.possible_agents, o.astype(np.float32)))
 
     def _action_masks(self) -> NDArray[np.int8]:
-        if self._mask_dirty:
+        if self._mask_dirty or self._fast is not None:  # the compiled step does not track _mask_dirty
             mask = np.ones((self.n_agents, int(self._offsets[-1])), dtype=np.int8)
             if self.has_jam:
                 k = len(self.rank_order)
@@ -1162,21 +1212,30 @@ class EscortEnv(ParallelEnv):
     def _init_state_buffer(self) -> None:
         """Allocate the state buffer and write its per-episode parts (called by reset)."""
         cfg = self.cfg
-        n, r, f = self.n_agents, cfg.n_radars, cfg.n_fire_units
-        buf = np.zeros(self.state_dim)
-        a = n * (9 + r)
-        b = a + r * RADAR_STATE_FEATURES
-        c = b + f * FIRE_STATE_FEATURES
-        self._st_buf = buf
-        self._st_uav = buf[:a].reshape(n, 9 + r)
-        self._st_rad = buf[a:b].reshape(r, RADAR_STATE_FEATURES)
-        self._st_fire = buf[b:c].reshape(f, FIRE_STATE_FEATURES)
-        self._st_bomber = buf[c : c + BOMBER_STATE_FEATURES]
+        r = cfg.n_radars
+        self._st_buf = np.zeros(self.state_dim)
+        self._bind_state_views()
         diag = self._map_diag
         self._st_rad[:, 0:2] = self.radar_pos / diag
         self._st_rad[np.arange(r), 2 + self.radar_band] = 1.0
         self._st_rad[:, 5] = self.covers
         self._st_fire[:, 0:2] = self.fire_pos / diag
+
+    def _bind_state_views(self) -> None:
+        """Point the state's parts (``_st_uav``, ``_st_rad``, ``_st_fire``, ``_st_bomber``) at ``_st_buf``.
+
+        Called by reset and after unpickling or deep-copying, which would otherwise leave the parts as separate
+        arrays that ``state()`` writes but never returns.
+        """
+        n, r, f = self.n_agents, self.cfg.n_radars, self.cfg.n_fire_units
+        buf = self._st_buf
+        a = n * (9 + r)
+        b = a + r * RADAR_STATE_FEATURES
+        c = b + f * FIRE_STATE_FEATURES
+        self._st_uav = buf[:a].reshape(n, 9 + r)
+        self._st_rad = buf[a:b].reshape(r, RADAR_STATE_FEATURES)
+        self._st_fire = buf[b:c].reshape(f, FIRE_STATE_FEATURES)
+        self._st_bomber = buf[c : c + BOMBER_STATE_FEATURES]
 
     def episode_metrics(self) -> dict[str, float]:
         """The episode's metrics so far (paper Table 1, thesis Table 6-2; see the module docstring).

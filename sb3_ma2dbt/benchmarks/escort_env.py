@@ -1,10 +1,11 @@
 """``python -m sb3_ma2dbt.benchmarks.escort_env``: EscortEnv speed and the scripted policy's metrics.
 
 Speed: team-steps per second of ``env.step`` with random actions (drawn before the clock
-starts), on one core: the ParallelEnv alone over 1, 3, 6 and 12 UAVs, and 16 copies of the
-team view (``gymnasium.make("EscortEnv-v0")``) in SB3's ``DummyVecEnv`` (team-steps = 16 x vec
-steps). Median of the repeats, with min and max. Goal (issue 4): >= 5,000 team-steps/s for one
-6-UAV env.
+starts), on one core: the ParallelEnv alone over 1, 3, 6 and 12 UAVs, with the numpy step
+(``fast=False``) and with the compiled step (``fast=True``, :mod:`envs.escort.fast_step`), and 16
+copies of the team view (``gymnasium.make("EscortEnv-v0")``, the default: compiled) in SB3's
+``DummyVecEnv`` (team-steps = 16 x vec steps). Median of the repeats, with min and max. Goal
+(issue 4): >= 5,000 team-steps/s for one 6-UAV env (the compiled step; the verdict uses it).
 
 Scripted policy: :class:`envs.escort.ScriptedPolicy` on ``--seeds`` evaluation seeds (from
 ``--first-seed``, never used to tune it), every metric's mean, standard deviation and 95%
@@ -28,18 +29,21 @@ import torch
 from sb3_ma2dbt.info import markdown
 
 
-def time_parallel(n_agents: int, steps: int, repeats: int, seed: int = 0) -> tuple[float, float, float]:
+def time_parallel(
+    n_agents: int, steps: int, repeats: int, seed: int = 0, fast: bool | None = None
+) -> tuple[float, float, float]:
     """Team-steps per second of the ParallelEnv's ``step`` with random actions.
 
     :param n_agents: number of UAVs
     :param steps: steps per timed repeat
     :param repeats: timed repeats (after one warm-up)
     :param seed: seed of the env and of the actions
+    :param fast: the env's ``fast`` argument: ``False`` the numpy step, ``True`` the compiled step, ``None`` the default
     :return: median, min and max steps per second
     """
     from envs.escort import parallel_env
 
-    env = parallel_env(n_agents=n_agents)
+    env = parallel_env(n_agents=n_agents, fast=fast)
     rng = np.random.default_rng(seed)
     actions = rng.integers(0, env.nvec, size=(steps, n_agents, len(env.nvec)))
     names = env.possible_agents
@@ -164,13 +168,16 @@ def main(argv: list[str] | None = None) -> str:
     op_us = small_op_microseconds()
     speed_rows = []
     six = 0.0
-    for n in (1, 3, 6, 12):
-        med, lo, hi = time_parallel(n, args.steps, args.repeats)
-        six = med if n == 6 else six
-        speed_rows.append(f"| ParallelEnv, {n} UAV{'s' if n > 1 else ''} | 1 | {med:,.0f} | {lo:,.0f} | {hi:,.0f} |")
-        print(speed_rows[-1], flush=True)
+    for fast, step_name in ((False, "numpy"), (True, "compiled")):
+        for n in (1, 3, 6, 12):
+            med, lo, hi = time_parallel(n, args.steps, args.repeats, fast=fast)
+            six = med if n == 6 and fast else six
+            label = f"ParallelEnv, {step_name} step, {n} UAV{'s' if n > 1 else ''}"
+            speed_rows.append(f"| {label} | 1 | {med:,.0f} | {lo:,.0f} | {hi:,.0f} |")
+            print(speed_rows[-1], flush=True)
     med, lo, hi = time_vec(16, args.vec_steps, args.repeats)
-    speed_rows.append(f"| `EscortEnv-v0` team view in DummyVecEnv, 6 UAVs | 16 | {med:,.0f} | {lo:,.0f} | {hi:,.0f} |")
+    label = "`EscortEnv-v0` team view in DummyVecEnv (default step: compiled), 6 UAVs"
+    speed_rows.append(f"| {label} | 16 | {med:,.0f} | {lo:,.0f} | {hi:,.0f} |")
     print(speed_rows[-1], flush=True)
     load_after = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"numpy small-op cost {op_us:.2f} us; 1-min load average {load_before:.1f} before, {load_after:.1f} after")
@@ -201,12 +208,11 @@ own scenario, a different scale.
 {table}
 """
     if six >= 5000:
-        verdict = f"The goal is met: {six:,.0f} team-steps/s for one 6-UAV env."
+        verdict = f"The goal is met: {six:,.0f} team-steps/s for one 6-UAV env with the compiled step."
     else:
         verdict = (
-            f"**The goal is not met here: {six:,.0f} team-steps/s for one 6-UAV env** "
-            f"({six / 5000:.0%} of 5,000), measured under the load above; at the same operation count the goal needs "
-            f"a tiny numpy operation to cost about {op_us * six / 5000:.2f} us."
+            f"**The goal is not met here: {six:,.0f} team-steps/s for one 6-UAV env with the compiled step** "
+            f"({six / 5000:.0%} of 5,000), measured under the load above."
         )
     command = "python -m sb3_ma2dbt.benchmarks.escort_env " + " ".join(argv if argv is not None else sys.argv[1:])
     page = f"""# EscortEnv: speed and the scripted reference
@@ -225,8 +231,10 @@ Goal: >= 5,000 team-steps/s for one 6-UAV env.
 
 Yardsticks of the moment: one tiny numpy operation (`a * 2.0`, 7 x 8) cost {op_us:.2f} us; the 1-minute
 load average was {load_before:.1f} before and {load_after:.1f} after the timings (on {os.cpu_count()} cores shared with
-other jobs). A step is about a hundred such vectorised operations (over agents x radars x
-jammers, no Python loop over pairs), so its rate scales with that cost.
+other jobs). A numpy step is about two hundred such vectorised operations (over agents x radars x
+jammers, no Python loop over pairs), so its rate scales with that cost; the compiled step
+(`envs/escort/fast_step.py`: the action checks and random draws in Python, the rest in two C calls,
+the same trajectories) is bound by Python's per-step overhead instead.
 {verdict}
 {scripted}
 ## Machine

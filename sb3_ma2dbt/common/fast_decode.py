@@ -43,14 +43,10 @@ as rows (``x @ W``); a norm is stored as ``[eps, weight, bias]``.
 from __future__ import annotations
 
 import ctypes
-import hashlib
 import operator
 import os
 import pathlib
-import shutil
 import subprocess
-import sys
-import sysconfig
 import tempfile
 import warnings
 import weakref
@@ -61,6 +57,9 @@ import torch as th
 import torch.nn.functional as F
 from torch import nn
 
+from sb3_ma2dbt.common.native import build as _build_source
+from sb3_ma2dbt.common.native import cache_dir as _cache_dir
+from sb3_ma2dbt.common.native import compiler as _compiler  # noqa: F401 - kept under its old name
 from sb3_ma2dbt.common.transformer import Block
 
 if TYPE_CHECKING:
@@ -457,45 +456,12 @@ _LIBRARY: ctypes.CDLL | None = None
 _LOAD_TRIED = False
 
 
-def _cache_dir() -> pathlib.Path:
-    if os.environ.get("SB3_MA2DBT_CACHE"):
-        return pathlib.Path(os.environ["SB3_MA2DBT_CACHE"])
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return pathlib.Path(base) / "sb3_ma2dbt"
-
-
-def _compiler() -> list[str] | None:
-    for candidate in (os.environ.get("CC"), sysconfig.get_config_var("CC"), "cc", "gcc", "clang"):
-        if candidate:
-            words = candidate.split()
-            if shutil.which(words[0]):
-                return words
-    return None
-
-
 _FLAGS = ["-O3", "-std=c99", "-fPIC", "-shared"]
 
 
 def _build(directory: pathlib.Path) -> pathlib.Path:
     """Compile ``_C_SOURCE`` into ``directory`` (once per source, compiler and flags) and return the library's path."""
-    cc = _compiler()
-    if cc is None:
-        raise RuntimeError("no C compiler found (set $CC)")
-    tag = hashlib.sha256("\n".join([_C_SOURCE, " ".join(cc + _FLAGS), sys.platform]).encode()).hexdigest()[:16]
-    suffix = ".dll" if sys.platform == "win32" else ".so"
-    target = directory / f"ma2dbt_decide_{tag}{suffix}"
-    if target.exists():
-        return target
-    directory.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=directory) as work:  # build aside, then rename: safe for concurrent builds
-        src = pathlib.Path(work) / "ma2dbt_decide.c"
-        src.write_text(_C_SOURCE)
-        out = pathlib.Path(work) / f"lib{suffix}"
-        result = subprocess.run([*cc, *_FLAGS, "-o", str(out), str(src), "-lm"], capture_output=True, text=True, timeout=300)
-        if result.returncode != 0:
-            raise RuntimeError(f"{' '.join(cc)} failed: {result.stderr.strip()[-2000:]}")
-        os.replace(out, target)
-    return target
+    return _build_source(_C_SOURCE, "ma2dbt_decide", directory, _FLAGS)
 
 
 def load_library() -> ctypes.CDLL | None:
