@@ -1,9 +1,15 @@
 """``python -m sb3_ma2dbt.benchmarks.baseline_choice``: which advantage baseline should MA2DBT default to?
 
-Every baseline of :data:`sb3_ma2dbt.common.baselines.BASELINES` trains MA2DBT with the same settings
-(:mod:`sb3_ma2dbt.benchmarks.toy_learning`'s, split view, k = 1) on Go Together, ``--seeds`` runs of ``--budget``
-decisions each; evaluation: stochastic actions, 20 episodes on seeds 10000–10019 (separate from training).
-Writes ``docs/results/baseline_choice.md``.
+Every baseline of :data:`sb3_ma2dbt.common.baselines.BASELINES` (or those of ``--baselines``) trains MA2DBT with
+the same settings, ``--seeds`` runs of ``--budget`` decisions each, and is evaluated with stochastic actions on
+seeds separate from training.
+
+* A toy env (default Go Together): :mod:`sb3_ma2dbt.benchmarks.toy_learning`'s settings (split view, k = 1),
+  20 evaluation episodes on seeds 10000–10019. Writes ``docs/results/baseline_choice.md``.
+* ``--env EscortEnv-v0``: the escort mission at ``--level`` with episodes of ``--max-cycles`` steps,
+  :data:`ESCORT_KWARGS` (the paper's actor and critic learning rates and minibatch, 8 env copies),
+  ``--eval-episodes`` episodes on seeds 10000, 10001, …; the table adds the env's episode metrics
+  (``success``, ``located_fraction``, ``jamming_efficiency``). Writes ``docs/results/baseline_choice_escort.md``.
 """
 
 from __future__ import annotations
@@ -15,9 +21,121 @@ import time
 import numpy as np
 import torch as th
 
+from typing import Any
+
+import gymnasium as gym
+from stable_baselines3.common.env_util import make_vec_env
+
 from sb3_ma2dbt.benchmarks.toy_learning import evaluate, make_model, random_returns
 from sb3_ma2dbt.common.baselines import BASELINES
+from sb3_ma2dbt.evaluate import ModelActor, evaluate_actor
 from sb3_ma2dbt.info import markdown
+from sb3_ma2dbt.ma2dbt import MA2DBT
+
+#: MA2DBT's settings on the escort env: the paper's actor lr 1e-3, critic lr 1e-4 and minibatches of 256
+#: team-steps (zoo_configs/ma2dbt.yml), 8 env copies instead of 16 (two cores).
+ESCORT_KWARGS: dict[str, Any] = {"n_steps": 64, "batch_size": 256, "learning_rate": 1e-3, "critic_learning_rate": 1e-4}
+ESCORT_N_ENVS = 8
+#: Episode metrics reported per baseline on the escort env.
+ESCORT_METRICS = ("success", "located_fraction", "jamming_efficiency")
+
+
+class _RandomActor:
+    """Uniformly random joint actions (the env's action space, seeded once)."""
+
+    def __init__(self, seed: int = 12_345) -> None:
+        self.seed = seed
+        self._seeded = False
+
+    def reset(self, env: gym.Env) -> None:
+        """Seed the action space once, on the first episode.
+
+        :param env: the team view
+        """
+        if not self._seeded:
+            env.action_space.seed(self.seed)
+            self._seeded = True
+
+    def __call__(self, obs: np.ndarray, env: gym.Env) -> np.ndarray:
+        """A random joint action.
+
+        :param obs: the team observation (unused)
+        :param env: the team view
+        :return: the flat joint action
+        """
+        return env.action_space.sample()
+
+
+def _escort_scores(actor: Any, env_kwargs: dict[str, Any], episodes: int) -> dict[str, float]:
+    """Mean return and metrics of an actor over the evaluation episodes of the escort env.
+
+    :param actor: ``reset(env)`` and ``actor(obs, env) -> action``
+    :param env_kwargs: the env's kwargs
+    :param episodes: evaluation episodes (seeds 10000, 10001, ...)
+    :return: ``return`` and each of :data:`ESCORT_METRICS`, averaged over the episodes
+    """
+    env = gym.make("EscortEnv-v0", **env_kwargs)
+    results = evaluate_actor(actor, env, list(range(10_000, 10_000 + episodes)))
+    env.close()
+    return {key: float(np.mean([r.values[key] for r in results])) for key in ("return", *ESCORT_METRICS)}
+
+
+def run_escort(args: argparse.Namespace) -> None:
+    """Every baseline × seed on the escort env; print the table and write the page.
+
+    :param args: the parsed command line
+    """
+    env_kwargs = {"level": args.level, "max_cycles": args.max_cycles}
+    keys = ("return", *ESCORT_METRICS)
+    rows = []
+    for baseline in args.baselines:
+        per_seed, seconds = [], []
+        for seed in args.seeds:
+            start = time.perf_counter()
+            venv = make_vec_env("EscortEnv-v0", n_envs=ESCORT_N_ENVS, seed=seed, env_kwargs=env_kwargs)
+            model = MA2DBT("MlpPolicy", venv, baseline=baseline, seed=seed, device="cpu", **ESCORT_KWARGS)
+            model.learn(args.budget)
+            seconds.append(time.perf_counter() - start)
+            per_seed.append(_escort_scores(ModelActor(model, deterministic=False), env_kwargs, args.eval_episodes))
+            print(f"{baseline} seed {seed}: {per_seed[-1]} ({seconds[-1]:.0f} s)", flush=True)
+        rows.append((baseline, per_seed, seconds))
+    random = _escort_scores(_RandomActor(), env_kwargs, args.eval_episodes)
+    head = " | ".join(f"{k} (mean ± std over seeds)" for k in keys)
+    lines = [f"| baseline | {head} | returns per seed | train s (mean) |", "|---|" + "---|" * (len(keys) + 2)]
+    for baseline, per_seed, seconds in rows:
+        cells = " | ".join(f"{np.mean([s[k] for s in per_seed]):.3f} ± {np.std([s[k] for s in per_seed]):.3f}" for k in keys)
+        returns = ", ".join(f"{s['return']:.2f}" for s in per_seed)
+        lines.append(f"| {baseline} | {cells} | {returns} | {np.mean(seconds):.0f} |")
+    lines.append("| (random policy) | " + " | ".join(f"{random[k]:.3f}" for k in keys) + " | | |")
+    table = "\n".join(lines)
+    print(table)
+    seeds = " ".join(map(str, args.seeds))
+    command = (
+        f"python -m sb3_ma2dbt.benchmarks.baseline_choice --env EscortEnv-v0 --level {args.level} "
+        f"--max-cycles {args.max_cycles} --budget {args.budget} --seeds {seeds} --eval-episodes {args.eval_episodes} "
+        f"--baselines {' '.join(args.baselines)}"
+    )
+    page = f"""# Choosing MA2DBT's default baseline: the escort env
+
+Command: `{command}`
+
+MA2DBT (DeLighT, split view, width 64, one block) with each advantage baseline on `EscortEnv-v0`
+(level `{args.level}`, episodes of {args.max_cycles} steps, 6 UAVs, paper sub-actions), {args.budget} team-steps per
+run, {ESCORT_N_ENVS} env copies, {ESCORT_KWARGS}; critic λ 0.8, τ 0.01; training seeds {args.seeds}.
+Evaluation: {args.eval_episodes} episodes on seeds 10000–{10_000 + args.eval_episodes - 1} (not used in training),
+stochastic actions with the env's masks; each cell is the mean over training seeds of a run's mean over episodes,
+± the standard deviation over training seeds. The return is the team reward summed over an episode.
+
+{table}
+
+## Machine
+
+{markdown()}
+"""
+    out = pathlib.Path(args.out or "docs/results/baseline_choice_escort.md")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(page)
+    print(f"wrote {out}")
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -29,11 +147,18 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--env", default="GoTogether-v0")
     parser.add_argument("--budget", type=int, default=8192)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    parser.add_argument("--out", default="docs/results/baseline_choice.md")
+    parser.add_argument("--baselines", nargs="+", default=list(BASELINES), choices=list(BASELINES))
+    parser.add_argument("--level", default="full", help="escort env only: the task level")
+    parser.add_argument("--max-cycles", type=int, default=1000, help="escort env only: episode length")
+    parser.add_argument("--eval-episodes", type=int, default=10, help="escort env only")
+    parser.add_argument("--out", default=None, help="the page (default: docs/results/baseline_choice[_escort].md)")
     args = parser.parse_args(argv)
     th.set_num_threads(1)
+    if args.env == "EscortEnv-v0":
+        run_escort(args)
+        return
     rows = []
-    for baseline in BASELINES:
+    for baseline in args.baselines:
         scores, seconds = [], []
         for seed in args.seeds:
             start = time.perf_counter()
@@ -66,7 +191,7 @@ episodes on seeds 10000–10019.
 
 {markdown()}
 """
-    out = pathlib.Path(args.out)
+    out = pathlib.Path(args.out or "docs/results/baseline_choice.md")
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(page)
     print(f"wrote {out}")

@@ -78,7 +78,10 @@ class MA2DBT(RefuseForeignZips, OnPolicyAlgorithm):
         optimum in 3/3 runs, ``counterfactual`` in 0/3 (2/3 with ``critic_learning_rate=1e-3``); on
         ``GoTogether-v0``, 8192 decisions, seeds 0–2, ``gae`` returned −4.0 ± 1.8 against −29 to −59 for the
         critic baselines (random −78.7; ``docs/results/baseline_choice.md``): the critic lags the actor at small
-        budgets. The escort-env comparison is still to run.
+        budgets; on ``EscortEnv-v0`` (full mission, 250-step episodes, 16,384 team-steps, seeds 0–1), ``gae``
+        returned 2.35 ± 0.06, ``counterfactual`` 2.27 ± 1.16, ``counterfactual_prefix`` 2.14 ± 1.29, ``optimal``
+        1.40 ± 0.22 (random 1.53; ``docs/results/baseline_choice_escort.md``): no critic baseline did better, at
+        a budget far below the paper's 5M steps.
     :param critic_learning_rate: learning rate of the Q critic's own Adam (the paper: 1e-4)
     :param critic_lambda: λ of the critic's TD(λ) targets (pymarl's COMA: 0.8)
     :param critic_tau: Polyak coefficient of the target critic, applied after **every critic optimizer
