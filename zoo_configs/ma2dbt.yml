@@ -13,6 +13,8 @@ EscortEnv-v0: &paper
   batch_size: 256
   learning_rate: !!float 1e-3
   critic_learning_rate: !!float 1e-4
+  # The paper's counterfactual baseline (eq. 19), kept to reproduce the paper; MA2DBT's own default is gae,
+  # which measured better here (docs/results/baseline_choice.md, baseline_choice_escort.md).
   baseline: counterfactual
   policy_kwargs: "dict(block='delight', decision_order='agent', split_actions=True, d_model=64, n_blocks=1)"
   env_kwargs:
