@@ -153,9 +153,12 @@ def test_random_soak_100k_steps():
 # ------------------------------------------------------------------------------------------------
 
 
-def test_determinism_per_seed():
+@pytest.mark.parametrize("fast", [False, None], ids=["numpy", "default"])
+def test_determinism_per_seed(fast):
+    """Same seed, same layout and trajectory (numpy step and the default, compiled when a compiler exists)."""
+
     def trace(seed):
-        env = parallel_env()
+        env = parallel_env(fast=fast)
         out = []
         for obs, rewards, *_ in _random_rollout(env, 300, seed=seed):
             out.append((np.stack(list(obs.values())).copy(), rewards["uav_0"], env.state().copy()))

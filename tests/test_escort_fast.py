@@ -198,31 +198,6 @@ def test_without_a_compiler_fast_true_raises_and_default_falls_back(monkeypatch)
 
 
 @needs_compiler
-def test_compiled_step_determinism_per_seed():
-    def trace(seed):
-        env = parallel_env(fast=True)
-        rng = np.random.default_rng(seed)
-        env.reset(seed=seed)
-        out = []
-        for _ in range(600):
-            if not env.agents:
-                env.reset()
-            obs, rewards, *_ = env.step(_actions(env, rng))
-            out.append((np.stack(list(obs.values())), rewards["uav_0"], env.state()))
-        return env.radar_pos.copy(), out
-
-    layout_a, a = trace(5)
-    layout_b, b = trace(5)
-    layout_c, _ = trace(6)
-    np.testing.assert_array_equal(layout_a, layout_b)
-    for x, y in zip(a, b):
-        np.testing.assert_array_equal(x[0], y[0])
-        assert x[1] == y[1]
-        np.testing.assert_array_equal(x[2], y[2])
-    assert not np.allclose(layout_a, layout_c)
-
-
-@needs_compiler
 def test_compiled_outputs_are_fresh_arrays_and_state_is_live():
     env = parallel_env()
     obs, infos = env.reset(seed=2)
