@@ -561,6 +561,30 @@ def test_render_rgb_array():
         assert parallel_env().render() is None
 
 
+@pytest.mark.filterwarnings("ignore:.*non-interactive:UserWarning")
+def test_render_human_draws_every_step_and_closes(monkeypatch):
+    """``render_mode="human"``: every step redraws the window's figure (here on the headless Agg backend)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    pauses = []
+    monkeypatch.setattr(plt, "pause", lambda interval: pauses.append(interval))
+    env = parallel_env(render_mode="human")
+    obs, _ = env.reset(seed=0)
+    policy = ScriptedPolicy(env)
+    for _ in range(3):
+        obs, *_ = env.step(policy(obs))
+    assert len(pauses) == 3 and pauses[0] == pytest.approx(1.0 / env.metadata["render_fps"])  # one redraw per step
+    figure = env._renderer.fig
+    assert figure.axes[0].get_title().startswith("t = 3 s")  # the last frame shows the current step
+    assert env.render() is None  # human mode shows, it returns nothing
+    assert plt.fignum_exists(figure.number)
+    env.close()
+    assert not plt.fignum_exists(figure.number) and env._renderer is None
+
+
 def test_gymnasium_team_view_passes_check_env():
     import envs  # noqa: F401 - registers the ids
     from gymnasium.utils.env_checker import check_env
