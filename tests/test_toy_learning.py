@@ -52,17 +52,9 @@ def test_smoke_go_together_k3_end_to_end() -> None:
     assert action.shape == (6,) and env.action_space.contains(action)
 
 
-# Measured shortfall (docs/results/toy_envs.md): at these budgets MA2DBT does not beat the random policy on
-# Cleaner (a random walk covers ~26 cells; trained policies narrow onto repeated paths) nor on Fire Fighter
-# (random is strong there). The goal stays; these cases are expected to fail until it is met.
-_SHORTFALL = pytest.mark.xfail(reason="measured shortfall: MA2DBT does not beat random here yet", strict=False)
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("k", [1, 3])
-@pytest.mark.parametrize(
-    "env_id", [pytest.param(e, marks=_SHORTFALL) if e in ("Cleaner-v0", "FireFighter-v0") else e for e in CONFIGS]
-)
+@pytest.mark.parametrize("env_id", list(CONFIGS))
 def test_ma2dbt_beats_random(env_id: str, k: int) -> None:
     """MA2DBT's mean return on the eval seeds exceeds the random policy's on the same seeds by the env's margin."""
     model = train("ma2dbt", env_id, k, seed=TRAIN_SEED)

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing
 import pathlib
 import resource
 import statistics
@@ -63,29 +64,40 @@ N_STEPS, N_ENVS = 64, 8
 class ToyConfig:
     """How one env is trained and judged.
 
-    :param budget: training decisions (team-steps summed over the env copies) per k, for the tests
+    :param budget: training decisions (team-steps summed over the env copies) per k, for the tests and the page
     :param margin: how much higher than the random policy's mean return (same eval seeds) counts as clearly better
-    :param baseline: MA2DBT's advantage (``"counterfactual"``, the paper's form)
+    :param baseline: MA2DBT's advantage (``"gae"``, the package default)
     :param normalize_reward: train on SB3's ``VecNormalize`` reward scaling (no observation normalisation; the
         evaluation sees the raw env). MA2DBT's critic baselines cannot run on a ``VecNormalize`` (it hides the
         envs' ``reset_infos``, where the critic reads the state), so this goes with ``baseline="gae"``
+    :param ma2dbt_kwargs: MA2DBT arguments of this env, over :data:`MA2DBT_KWARGS`
+    :param ma2dbt_kwargs_per_k: MA2DBT arguments of this env at one k, over ``ma2dbt_kwargs``
     :param env_kwargs: keyword arguments of the env (its horizon)
     """
 
     budget: dict[int, int]
     margin: float
-    baseline: str = "counterfactual"
+    baseline: str = "gae"
     normalize_reward: bool = False
+    ma2dbt_kwargs: dict[str, Any] = field(default_factory=dict)
+    ma2dbt_kwargs_per_k: dict[int, dict[str, Any]] = field(default_factory=dict)
     env_kwargs: dict[str, Any] = field(default_factory=dict)
 
 
-#: Per env: test budget per k, the "clearly better than random" margin, MA2DBT's baseline and reward scaling.
-#: Fire fighter's rewards are about -36 per step (returns in the thousands), too large for the critics unscaled.
+#: Per env: budget per k (the slow tests' and the page's), the "clearly better than random" margin, MA2DBT's
+#: baseline, reward scaling and settings. Fire fighter's rewards are about -36 per step (returns in the thousands),
+#: too large for the value head unscaled. The settings were chosen on training seed 0 (``python -m
+#: sb3_ma2dbt.benchmarks.toy_learning`` reports seeds 0-2): with the shared lr 2e-4 and 8k decisions MA2DBT stayed
+#: at or below random on Cleaner and Fire Fighter, and Go Together at k = 3 learned only with lr 1e-3 (-55 at lr
+#: 2e-4 or 5e-4 with 32k decisions, +7.3 at 1e-3), while lr 1e-3 broke k = 1 (-64 against +0.65 at 2e-4).
+_WIDE: dict[str, Any] = {"learning_rate": 3e-4, "policy_kwargs": {"d_model": 64}}
 CONFIGS: dict[str, ToyConfig] = {
-    "Cleaner-v0": ToyConfig(budget={1: 8_192, 3: 8_192}, margin=5.0),
-    "FireFighter-v0": ToyConfig(budget={1: 8_192, 3: 8_192}, margin=250.0, baseline="gae", normalize_reward=True),
-    "GoTogether-v0": ToyConfig(budget={1: 16_384, 3: 16_384}, margin=30.0),
-    "EmptyGoal-v0": ToyConfig(budget={1: 8_192, 3: 8_192}, margin=0.15),
+    "Cleaner-v0": ToyConfig(budget={1: 80_000, 3: 40_000}, margin=5.0, ma2dbt_kwargs=_WIDE),
+    "FireFighter-v0": ToyConfig(
+        budget={1: 40_000, 3: 40_000}, margin=250.0, normalize_reward=True, ma2dbt_kwargs={"learning_rate": 3e-4}
+    ),
+    "GoTogether-v0": ToyConfig(budget={1: 16_384, 3: 32_768}, margin=30.0, ma2dbt_kwargs_per_k={3: {"learning_rate": 1e-3}}),
+    "EmptyGoal-v0": ToyConfig(budget={1: 32_768, 3: 32_768}, margin=0.15, ma2dbt_kwargs=_WIDE),
 }
 
 #: MA2DBT's training arguments on these envs (the package defaults otherwise). With lr 5e-4 and 4 epochs go
@@ -119,7 +131,13 @@ def make_model(algo: str, env_id: str, k: int, seed: int, n_envs: int = N_ENVS, 
     if config.normalize_reward:
         venv = VecNormalize(venv, norm_obs=False, norm_reward=True, gamma=0.99)
     if algo == "ma2dbt":
-        kwargs = {**MA2DBT_KWARGS, "baseline": config.baseline, **overrides}
+        kwargs = {
+            **MA2DBT_KWARGS,
+            "baseline": config.baseline,
+            **config.ma2dbt_kwargs,
+            **config.ma2dbt_kwargs_per_k.get(k, {}),
+            **overrides,
+        }
         return MA2DBT("MlpPolicy", venv, seed=seed, device="cpu", **kwargs)
     if algo == "mat":
         return MAT("MlpPolicy", venv, seed=seed, device="cpu", **{**MAT_KWARGS, **overrides})
@@ -270,6 +288,25 @@ def _facts_table(facts: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def _train_and_score(algo: str, env_id: str, k: int, seed: int, budget: int) -> tuple[float, float]:
+    """Train one run and evaluate it (one torch thread; a pool worker or the main process).
+
+    :param algo: ``"ma2dbt"`` or ``"mat"``
+    :param env_id: a registered id of :data:`CONFIGS`
+    :param k: primitive steps per decision
+    :param seed: training seed
+    :param budget: training decisions
+    :return: the mean evaluation return and the training seconds
+    """
+    th.set_num_threads(1)
+    tic = time.perf_counter()
+    model = train(algo, env_id, k, seed, budget)
+    seconds = time.perf_counter() - tic
+    score = float(evaluate(model, env_id, k).mean())
+    print(f"{env_id} k={k} {algo} seed {seed}: {score:.2f} ({seconds:.0f} s)", flush=True)
+    return score, seconds
+
+
 def _mean_std(values: list[float] | np.ndarray) -> str:
     values = np.asarray(values, dtype=float)
     return f"{values.mean():.2f} ± {values.std(ddof=1) if len(values) > 1 else 0.0:.2f}"
@@ -294,7 +331,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--ks", type=int, nargs="+", default=[1, 3])
     parser.add_argument("--envs", nargs="+", default=list(CONFIGS))
     parser.add_argument("--algos", nargs="+", default=["ma2dbt", "mat"])
-    parser.add_argument("--budget", type=int, default=4_096, help="training decisions per run")
+    parser.add_argument("--budget", type=int, default=None, help="training decisions per run (default: CONFIGS' budgets)")
+    parser.add_argument("--jobs", type=int, default=1, help="training runs in parallel (processes of one thread each)")
     parser.add_argument("--mat-ks", type=int, nargs="+", default=[3], help="the k at which MAT runs")
     parser.add_argument("--out", default="docs/results/toy_envs.md")
     args = parser.parse_args(argv)
@@ -304,22 +342,31 @@ def main(argv: list[str] | None = None) -> None:
     facts = [product_view_facts("mat", 4), product_view_facts("ma2dbt", 4)]
     print(_facts_table(facts), flush=True)
 
+    tasks = [
+        (algo, env_id, k, seed, args.budget or CONFIGS[env_id].budget[k])
+        for env_id in args.envs
+        for k in args.ks
+        for algo in args.algos
+        if algo != "mat" or k in args.mat_ks
+        for seed in args.seeds
+    ]
+    if args.jobs > 1:
+        with multiprocessing.get_context("spawn").Pool(args.jobs) as pool:
+            results = pool.starmap(_train_and_score, tasks)
+    else:
+        results = [_train_and_score(*task) for task in tasks]
+    done = dict(zip(tasks, results))
+
     rows = []
     for env_id in args.envs:
         for k in args.ks:
-            budget = args.budget
             rand = random_returns(env_id, k)
-            rows.append((env_id, k, "random", [float(rand.mean())], [0.0], budget))
+            rows.append((env_id, k, "random", [float(rand.mean())], [0.0], 0))
             print(f"{env_id} k={k} random: {rand.mean():.2f} (episodes: ± {rand.std():.2f})", flush=True)
             for algo in [a for a in args.algos if a != "mat" or k in args.mat_ks]:
-                scores, seconds = [], []
-                for seed in args.seeds:
-                    tic = time.perf_counter()
-                    model = train(algo, env_id, k, seed, budget)
-                    seconds.append(time.perf_counter() - tic)
-                    scores.append(float(evaluate(model, env_id, k).mean()))
-                    print(f"{env_id} k={k} {algo} seed {seed}: {scores[-1]:.2f} ({seconds[-1]:.0f} s)", flush=True)
-                rows.append((env_id, k, algo, scores, seconds, budget))
+                budget = args.budget or CONFIGS[env_id].budget[k]
+                runs = [done[(algo, env_id, k, seed, budget)] for seed in args.seeds]
+                rows.append((env_id, k, algo, [r[0] for r in runs], [r[1] for r in runs], budget))
 
     lines = [
         "| env | k | policy | budget (decisions) | return, mean ± std over seeds | 95% t interval | per seed "
@@ -341,8 +388,15 @@ def main(argv: list[str] | None = None) -> None:
     print(table)
     total_min = (time.perf_counter() - script_start) / 60
     command = "python -m sb3_ma2dbt.benchmarks.toy_learning " + " ".join(argv if argv is not None else sys.argv[1:])
-    baselines = ", ".join(
-        f"{env_id}: {c.baseline}{' + VecNormalize' if c.normalize_reward else ''}" for env_id, c in CONFIGS.items()
+    per_env = "; ".join(
+        f"{env_id}: `{c.baseline}`{' on VecNormalize reward scaling' if c.normalize_reward else ''}"
+        f"{', ' + str(c.ma2dbt_kwargs) if c.ma2dbt_kwargs else ''}"
+        f"{''.join(f', at k = {k}: {kw}' for k, kw in c.ma2dbt_kwargs_per_k.items())}"
+        for env_id, c in CONFIGS.items()
+        if env_id in args.envs
+    )
+    budget_text = (
+        f"{args.budget:,} decisions" if args.budget else "the budgets of `CONFIGS` (column 4; the same as the slow tests')"
     )
     page = f"""# The comparison envs: MA2DBT vs random (and MAT) at k = 1 and 3; football at k = 4
 
@@ -353,11 +407,10 @@ Envs (``envs/``, ``../shared/specs/toy-envs.md``): `Cleaner-v0` (2 agents, 200 s
 `academy_empty_goal`, not GRF; 1 player, 19 actions, 400 steps), each with k primitive steps per decision. A
 return is the summed primitive reward of one episode, so the numbers are comparable across k.
 
-- Training: {N_ENVS} DummyVecEnv copies, training seeds {args.seeds} (env copies and networks), {args.budget:,}
-  decisions (team-steps summed over copies) per run — the budget that lets the whole script finish in under
-  25 minutes on this shared 2-core machine; the slow tests train one seed for `CONFIGS`' larger budgets.
-  MA2DBT: split view, {MA2DBT_KWARGS}; advantage `counterfactual` (the paper's form) except fire fighter,
-  which trains with `gae` on `VecNormalize` reward scaling ({baselines}). MAT: the `MAT` preset (product view,
+- Training: {N_ENVS} DummyVecEnv copies, training seeds {args.seeds} (env copies and networks), {budget_text}
+  (team-steps summed over copies) per run.
+  MA2DBT: split view, {MA2DBT_KWARGS}, per env ({per_env}).
+  MAT: the `MAT` preset (product view,
   vanilla block, GAE, 15 epochs, one minibatch per rollout, lr 5e-4), n_steps {N_STEPS}, at k in {args.mat_ks}
   (at k = 1 the product view is the split view: one token of 4 or 19 options per agent).
 - Evaluation: one episode on each of the seeds {EVAL_SEEDS[0]}–{EVAL_SEEDS[-1]} (never used in training),
