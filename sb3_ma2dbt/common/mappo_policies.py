@@ -27,7 +27,7 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
-from sb3_ma2dbt.common.policies import team_spaces
+from sb3_ma2dbt.common.policies import predict_team, team_spaces
 from sb3_ma2dbt.common.value_norm import ValueNorm
 
 __all__ = ["MAPPOPolicy", "TeamBasePolicy", "mlp"]
@@ -80,21 +80,7 @@ class TeamBasePolicy(BasePolicy):
         :param action_masks: the env's flat action masks, or None
         :return: the flat joint action(s) and None
         """
-        self.set_training_mode(False)
-        obs = np.asarray(observation, dtype=np.float32)
-        single = obs.ndim == 2
-        if obs.shape[-2:] != (self.n_agents, self.obs_dim) or obs.ndim not in (2, 3):
-            expected = (self.n_agents, self.obs_dim)
-            raise ValueError(f"The observation of shape {obs.shape} does not fit the team view {expected}.")
-        if not np.all(np.isfinite(obs)):
-            raise ValueError("The observation contains NaN or infinite values.")
-        obs_t = th.as_tensor(obs.reshape(-1, self.n_agents, self.obs_dim), device=self.device)
-        masks_t = None
-        if action_masks is not None:
-            masks_t = th.as_tensor(np.asarray(action_masks, dtype=bool).reshape(obs_t.shape[0], -1), device=self.device)
-        with th.no_grad():
-            actions = self._predict(obs_t, deterministic=deterministic, action_masks=masks_t).cpu().numpy()
-        return (actions[0] if single else actions), None
+        return predict_team(self, observation, deterministic, action_masks, (self.n_agents, self.obs_dim))
 
 
 class MAPPOPolicy(TeamBasePolicy):

@@ -35,10 +35,41 @@ from torch import nn
 from sb3_ma2dbt.common.fast_decode import FastDecision
 from sb3_ma2dbt.common.transformer import Decoder, Encoder, TransformerConfig
 
-__all__ = ["DECISION_ORDERS", "TeamTransformerPolicy"]
+__all__ = ["DECISION_ORDERS", "TeamTransformerPolicy", "predict_team"]
 
 DECISION_ORDERS = ("agent", "action")
 _MASKED_LOGIT = -1e8  # exp() underflows to exactly 0 in float32, and 0 · (−1e8) stays finite in the entropy
+
+
+def predict_team(
+    policy: Any, observation: np.ndarray, deterministic: bool, action_masks: np.ndarray | None, shape: tuple[int, ...]
+) -> tuple[np.ndarray, None]:
+    """SB3's ``predict`` for a team policy: one team observation or a batch, with optional action masks.
+
+    :param policy: an SB3 policy whose ``_predict(obs, deterministic=, action_masks=)`` returns flat joint actions
+    :param observation: ``shape`` (one team observation) or ``(B, *shape)``
+    :param deterministic: most likely options instead of sampling
+    :param action_masks: flat masks, one row per team observation, or None
+    :param shape: the team observation's shape ``(n_agents, obs_dim)``
+    :return: the flat joint action(s) and None
+    :raises ValueError: for an observation of another shape, or one with NaN or infinite values
+    """
+    policy.set_training_mode(False)
+    obs = np.asarray(observation, dtype=np.float32)
+    if obs.shape[-2:] != tuple(shape) or obs.ndim not in (2, 3):
+        raise ValueError(
+            f"The observation of shape {obs.shape} does not fit the team view {tuple(shape)} (one observation) "
+            "or (batch, *shape)."
+        )
+    if not np.all(np.isfinite(obs)):
+        raise ValueError("The observation contains NaN or infinite values.")
+    obs_t = th.as_tensor(obs.reshape(-1, *shape), device=policy.device)
+    masks_t = None
+    if action_masks is not None:
+        masks_t = th.as_tensor(np.asarray(action_masks, dtype=bool).reshape(obs_t.shape[0], -1), device=policy.device)
+    with th.no_grad():
+        actions = policy._predict(obs_t, deterministic=deterministic, action_masks=masks_t).cpu().numpy()
+    return (actions[0] if obs.ndim == 2 else actions), None
 
 
 def team_spaces(
@@ -440,7 +471,7 @@ class TeamTransformerPolicy(ActorCriticPolicy):
     def _predict(
         self, observation: PyTorchObs, deterministic: bool = False, action_masks: th.Tensor | None = None
     ) -> th.Tensor:  # type: ignore[override]
-        self._check_obs(observation)  # type: ignore[arg-type]
+        # predict_team checked the observation already
         return self.sample(observation, deterministic=deterministic, action_masks=action_masks)[0]  # type: ignore[arg-type]
 
     def predict(  # type: ignore[override]
@@ -460,23 +491,7 @@ class TeamTransformerPolicy(ActorCriticPolicy):
         :param action_masks: flat masks ``(n * sum(nvec_agent),)`` or ``(B, ...)``, or None
         :return: actions and None
         """
-        self.set_training_mode(False)
-        obs = np.asarray(observation, dtype=np.float32)
-        if obs.shape[-2:] != self.observation_space.shape or obs.ndim not in (2, 3):
-            raise ValueError(
-                f"Observation of shape {obs.shape} does not fit the team observation space {self.observation_space.shape} "
-                "(one observation) or (batch, *shape)."
-            )
-        vectorized = obs.ndim == 3
-        obs_tensor = th.as_tensor(obs.reshape(-1, *self.observation_space.shape), device=self.device)
-        masks = None
-        if action_masks is not None:
-            masks = th.as_tensor(np.asarray(action_masks, dtype=bool).reshape(obs_tensor.shape[0], -1), device=self.device)
-        with th.no_grad():
-            actions = self._predict(obs_tensor, deterministic=deterministic, action_masks=masks).cpu().numpy()
-        if not vectorized:
-            actions = actions[0]
-        return actions, None
+        return predict_team(self, observation, deterministic, action_masks, self.observation_space.shape)
 
     def predict_values(self, obs: PyTorchObs) -> th.Tensor:  # type: ignore[override]
         """Per-agent values ``(B, n)``."""

@@ -27,7 +27,7 @@ from sb3_ma2dbt.common.baselines import (
 from sb3_ma2dbt.common.buffers import TeamRolloutBuffer
 from sb3_ma2dbt.common.critic import TokenQCritic
 from sb3_ma2dbt.common.policies import TeamTransformerPolicy, team_spaces
-from sb3_ma2dbt.common.save_util import RefuseForeignZips
+from sb3_ma2dbt.common.team_algorithm import TeamAlgorithm
 from sb3_ma2dbt.ma2dbt.policies import MlpPolicy
 
 __all__ = ["DEFAULT_TOTAL_TIMESTEPS", "MA2DBT"]
@@ -40,7 +40,7 @@ DEFAULT_TOTAL_TIMESTEPS = 100_000
 _VALUE_LOSSES = ("huber", "mse")
 
 
-class MA2DBT(RefuseForeignZips, OnPolicyAlgorithm):
+class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
     """Multi-Agent Multi-Action DeLighT Baseline Transformer (MA2DBT).
 
     Paper: Gao et al., "A Sequential Decision Algorithm of Reinforcement Learning for Composite Action
@@ -573,25 +573,6 @@ class MA2DBT(RefuseForeignZips, OnPolicyAlgorithm):
             reset_num_timesteps=reset_num_timesteps,
             progress_bar=progress_bar,
         )
-
-    def predict(  # type: ignore[override]
-        self,
-        observation: np.ndarray,
-        state: tuple[np.ndarray, ...] | None = None,
-        episode_start: np.ndarray | None = None,
-        deterministic: bool = False,
-        action_masks: np.ndarray | None = None,
-    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
-        """Actions for one team observation ``(n, obs_dim)`` or a batch ``(B, n, obs_dim)``.
-
-        :param observation: the team observation(s)
-        :param state: unused (no recurrence)
-        :param episode_start: unused
-        :param deterministic: most likely option per token instead of sampling
-        :param action_masks: the env's flat action masks (``env.action_masks()``), or None
-        :return: the flat joint action(s) and None
-        """
-        return self.policy.predict(observation, state, episode_start, deterministic, action_masks=action_masks)
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "_masks_supported", "_last_states", "_q_explained_variance"]

@@ -19,7 +19,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from sb3_ma2dbt.common.maddpg_buffers import TeamReplayBuffer, TeamReplayBufferSamples
 from sb3_ma2dbt.common.maddpg_policies import MADDPGPolicy
 from sb3_ma2dbt.common.policies import team_spaces
-from sb3_ma2dbt.common.save_util import RefuseForeignZips
+from sb3_ma2dbt.common.team_algorithm import TeamAlgorithm
 from sb3_ma2dbt.maddpg.policies import MlpPolicy
 
 __all__ = ["MADDPG"]
@@ -38,7 +38,7 @@ def _clip_each(parameters: Any, max_norm: float) -> None:
         grad.mul_(scale)
 
 
-class MADDPG(RefuseForeignZips, OffPolicyAlgorithm):
+class MADDPG(TeamAlgorithm, OffPolicyAlgorithm):
     """Multi-Agent Deep Deterministic Policy Gradient (MADDPG) with straight-through Gumbel-softmax actors.
 
     Paper: Lowe, Wu, Tamar, Harb, Abbeel & Mordatch, "Multi-Agent Actor-Critic for Mixed
@@ -277,25 +277,6 @@ class MADDPG(RefuseForeignZips, OffPolicyAlgorithm):
             reset_num_timesteps=reset_num_timesteps,
             progress_bar=progress_bar,
         )
-
-    def predict(  # type: ignore[override]
-        self,
-        observation: np.ndarray,
-        state: tuple[np.ndarray, ...] | None = None,
-        episode_start: np.ndarray | None = None,
-        deterministic: bool = False,
-        action_masks: np.ndarray | None = None,
-    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
-        """Actions for one team observation ``(n, obs_dim)`` or a batch ``(B, n, obs_dim)``.
-
-        :param observation: the team observation(s)
-        :param state: unused (no recurrence)
-        :param episode_start: unused
-        :param deterministic: most likely options instead of Gumbel-max samples
-        :param action_masks: the env's flat action masks (``env.action_masks()``), or None
-        :return: the flat joint action(s) and None
-        """
-        return self.policy.predict(observation, state, episode_start, deterministic, action_masks=action_masks)
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "_masks_supported", "_last_masks"]

@@ -20,7 +20,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from sb3_ma2dbt.common.mappo_buffers import MAPPORolloutBuffer
 from sb3_ma2dbt.common.mappo_policies import MAPPOPolicy
 from sb3_ma2dbt.common.policies import team_spaces
-from sb3_ma2dbt.common.save_util import RefuseForeignZips
+from sb3_ma2dbt.common.team_algorithm import TeamAlgorithm
 from sb3_ma2dbt.mappo.policies import MlpPolicy
 
 __all__ = ["MAPPO", "base_vec_env"]
@@ -45,7 +45,7 @@ def _masked_mean(x: th.Tensor, mask: th.Tensor) -> th.Tensor:
     return (x * mask).sum() / mask.sum().clamp(min=1.0)
 
 
-class MAPPO(RefuseForeignZips, OnPolicyAlgorithm):
+class MAPPO(TeamAlgorithm, OnPolicyAlgorithm):
     """Multi-Agent PPO (MAPPO) with parameter sharing and a centralised value function.
 
     Paper: Yu, Velu, Vinitsky, Gao, Wang, Bayen & Wu, "The Surprising Effectiveness of PPO in Cooperative
@@ -433,25 +433,6 @@ class MAPPO(RefuseForeignZips, OnPolicyAlgorithm):
             reset_num_timesteps=reset_num_timesteps,
             progress_bar=progress_bar,
         )
-
-    def predict(  # type: ignore[override]
-        self,
-        observation: np.ndarray,
-        state: tuple[np.ndarray, ...] | None = None,
-        episode_start: np.ndarray | None = None,
-        deterministic: bool = False,
-        action_masks: np.ndarray | None = None,
-    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
-        """Actions for one team observation ``(n, obs_dim)`` or a batch ``(B, n, obs_dim)``.
-
-        :param observation: the team observation(s)
-        :param state: unused (no recurrence)
-        :param episode_start: unused
-        :param deterministic: most likely options instead of sampling
-        :param action_masks: the env's flat action masks (``env.action_masks()``), or None
-        :return: the flat joint action(s) and None
-        """
-        return self.policy.predict(observation, state, episode_start, deterministic, action_masks=action_masks)
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "_masks_supported", "_extras_of", "_last_states", "_last_alive"]
