@@ -565,12 +565,7 @@ class EscortEnv(ParallelEnv):
         self._no_jamming = np.zeros((n, r), dtype=bool)
         self._no_capture = np.zeros(n, dtype=bool)
         self._zero_radars = np.zeros(r)
-        self.jam_target = self._no_target
-        self.jam_power = self._no_power
-        self.jam_band = self._no_target
-        self.jam_effective = self._no_jamming
-        self._jam_any_row = self._no_capture
-        self._any_jamming = False
+        self._clear_jamming()
         self.fire_reload = np.zeros(cfg.n_fire_units)
         self._reloading = False
         self.bomber_pos = self.bomber_waypoint.copy()
@@ -824,6 +819,15 @@ class EscortEnv(ParallelEnv):
         truncated = (not terminated) and self.t >= self.max_cycles
         return self._observations(), self._action_masks(), reward, terminated, truncated
 
+    def _clear_jamming(self) -> None:
+        """No UAV jams: the jamming orders and their effects are the shared all-empty arrays."""
+        self.jam_target = self._no_target
+        self.jam_power = self._no_power
+        self.jam_band = self._no_target
+        self.jam_effective = self._no_jamming
+        self._jam_any_row = self._no_capture
+        self._any_jamming = False
+
     def _decode_jamming(self, act: NDArray[np.int64]) -> None:
         c = self._col_jam
         if self.variant == "paper":
@@ -838,12 +842,7 @@ class EscortEnv(ParallelEnv):
         if not self._all_alive:
             valid &= self.alive
         if not np.count_nonzero(valid):
-            self.jam_target = self._no_target
-            self.jam_power = self._no_power
-            self.jam_band = self._no_target
-            self.jam_effective = self._no_jamming
-            self._jam_any_row = self._no_capture
-            self._any_jamming = False
+            self._clear_jamming()
             return
         target = np.where(valid, self._rank_lookup[slot], -1)
         true_band = self._band_ext[target]  # -1 for no target
