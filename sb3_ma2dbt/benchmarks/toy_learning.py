@@ -86,10 +86,19 @@ class ToyConfig:
 
 #: Per env: budget per k (the slow tests' and the page's), the "clearly better than random" margin, MA2DBT's
 #: baseline, reward scaling and settings. Fire fighter's rewards are about -36 per step (returns in the thousands),
-#: too large for the value head unscaled. The settings were chosen on training seed 0 (``python -m
-#: sb3_ma2dbt.benchmarks.toy_learning`` reports seeds 0-2): with the shared lr 2e-4 and 8k decisions MA2DBT stayed
-#: at or below random on Cleaner and Fire Fighter, and Go Together at k = 3 learned only with lr 1e-3 (-55 at lr
-#: 2e-4 or 5e-4 with 32k decisions, +7.3 at 1e-3), while lr 1e-3 broke k = 1 (-64 against +0.65 at 2e-4).
+#: too large for the value head unscaled. The settings were chosen on training seed 0 only; each number below is the
+#: mean evaluation return (random: Go Together -78.65 / -76.65, Cleaner 25.9, football 0.10 / 0.15) of
+#: ``evaluate(make_model("ma2dbt", env_id, k, 0, **overrides).learn(budget), env_id, k).mean()``:
+#:
+#: * Go Together, k = 3: lr 2e-4 -57.8 (16,384 decisions) and -50.8 (65,536); lr 3e-4 width 64 -55.8 (32,768);
+#:   lr 5e-4 -62.0 (32,768); lr 1e-3 +7.3 (32,768). k = 1, 16,384 decisions: lr 2e-4 +0.65, 5e-4 +2.5, 1e-3 -64.3.
+#: * Cleaner, k = 1, lr 3e-4 width 64: 32.25 (40,000 decisions), 36.45 (80,000); lr 1e-3 width 64: 31.25 (40,000).
+#: * Fire fighter, lr 3e-4, 40,000 decisions: k = 1 -2648, k = 3 -2995 (random -3796, -3474).
+#: * Football stand-in (k = 1 / 3): lr 2e-4 width 32, 8,192 decisions: 0.10 / 0.20; lr 3e-4 width 64, 32,768
+#:   decisions: 0.75 / 0.90; lr 1e-3 width 64, k = 3, 32,768 decisions: 0.85.
+#:
+#: With the earlier shared settings (lr 2e-4, width 32, 4-8k decisions, the counterfactual baseline) MA2DBT stayed
+#: at or below random on Cleaner and Fire Fighter.
 _WIDE: dict[str, Any] = {"learning_rate": 3e-4, "policy_kwargs": {"d_model": 64}}
 CONFIGS: dict[str, ToyConfig] = {
     "Cleaner-v0": ToyConfig(budget={1: 80_000, 3: 40_000}, margin=5.0, ma2dbt_kwargs=_WIDE),
