@@ -25,10 +25,10 @@ that were chosen for a team that no longer exists. Only agents still in ``env.ag
 primitive action at each primitive step; actions given for agents that have already left are ignored.
 
 Action masks: when the base env reports ``infos[agent]["action_mask"]`` (length n, for the next
-primitive), the wrapper reports the mask of the composite action, flat, of length ``k * n`` for
-``"split"`` (the base mask for the first sub-action, all options allowed for the later ones, which
-cannot be known in advance) and ``n ** k`` for ``"product"`` (an option is allowed when its first digit
-is).
+primitive), the wrapper reports the mask of the composite action in Gymnasium's form (``envs/masks.py``):
+for ``"split"`` a tuple of k ``int8`` arrays of length n (the base mask for the first sub-action, all
+options allowed for the later ones, which cannot be known in advance), for ``"product"`` one ``int8``
+array of length ``n ** k`` (an option is allowed when its first digit is).
 """
 
 from __future__ import annotations
@@ -39,6 +39,8 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 from pettingzoo.utils import BaseParallelWrapper
+
+from envs.masks import flat_mask
 
 __all__ = ["COMPOSITE_VIEWS", "CompositeActionWrapper", "decode_product", "encode_product"]
 
@@ -168,11 +170,12 @@ class CompositeActionWrapper(BaseParallelWrapper):
             info = dict(info) if isinstance(info, dict) else {}
             if "action_mask" in info and agent in self._base_n:
                 n = self._base_n[agent]
-                mask = np.asarray(info["action_mask"]).astype(np.int8).reshape(-1)
-                if mask.shape != (n,):
-                    raise ValueError(f"Agent {agent!r}: the base env's action_mask has shape {mask.shape}, expected ({n},).")
-                if self.composite == "split":
-                    info["action_mask"] = np.concatenate([mask, np.ones(n * (k - 1), dtype=np.int8)])
+                try:
+                    mask = flat_mask(info["action_mask"], [n]).astype(np.int8)
+                except ValueError as err:
+                    raise ValueError(f"Agent {agent!r}: the base env's action_mask does not fit Discrete({n}): {err}") from err
+                if self.composite == "split":  # Gymnasium's MultiDiscrete form: one mask per sub-action
+                    info["action_mask"] = (mask, *(np.ones(n, dtype=np.int8) for _ in range(k - 1)))
                 else:
                     info["action_mask"] = np.repeat(mask, n ** (k - 1))
             out[agent] = info

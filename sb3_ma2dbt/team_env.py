@@ -38,6 +38,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from envs.masks import flat_mask, mask_slices
+
 __all__ = ["TeamEnv", "make_team_env"]
 
 
@@ -155,6 +157,7 @@ class TeamEnv(gym.Env):
 
         self._alive = np.ones(self.n_agents, dtype=np.float32)
         self._mask_size = int(self.nvec_agent.sum())
+        self._sub_slices = mask_slices(self.nvec_agent)
         self._masks = np.ones(int(self.nvec_agent.sum()) * self.n_agents, dtype=bool)
         self.provides_action_masks = False
         self._sub_of_flat = np.repeat(np.arange(self.n_sub * self.n_agents), np.tile(self.nvec_agent, self.n_agents))
@@ -191,17 +194,22 @@ class TeamEnv(gym.Env):
             block = slice(i * size, (i + 1) * size)
             if "action_mask" in info:
                 mask = info["action_mask"]
-                if type(mask) is np.ndarray and mask.shape == (size,) and mask.dtype.kind in "biu":
-                    masks[block] = mask  # the common case: nonzero -> True, as np.asarray(mask, dtype=bool)
-                    self.provides_action_masks = True
-                    if not alive:
-                        masks[block] = False
-                        masks[block][self._first_option[i * self.n_sub : (i + 1) * self.n_sub] - i * size] = True
-                    continue
-                mask = np.asarray(mask, dtype=bool).reshape(-1)
-                if mask.shape != (size,):
-                    raise ValueError(f"Agent {agent!r}: action_mask has shape {mask.shape}, expected ({size},).")
-                masks[block] = mask
+                if type(mask) is tuple and len(mask) == self.n_sub:
+                    # Gymnasium's form (envs/masks.py): one int8 array per sub-action; nonzero -> True on assignment
+                    for part, sub in zip(mask, self._sub_slices):
+                        if type(part) is not np.ndarray or part.shape != (sub.stop - sub.start,):
+                            break
+                        masks[block][sub] = part
+                    else:
+                        mask = None
+                elif type(mask) is np.ndarray and mask.shape == (size,) and mask.dtype.kind in "biu":
+                    masks[block] = mask  # a flat row (sb3-contrib's form), also accepted
+                    mask = None
+                if mask is not None:  # anything else: convert and check (a clear error on a wrong shape)
+                    try:
+                        masks[block] = flat_mask(mask, self.nvec_agent)
+                    except ValueError as err:
+                        raise ValueError(f"Agent {agent!r}: bad action_mask for {self.nvec_agent.tolist()}: {err}") from err
                 self.provides_action_masks = True
             if not alive:
                 masks[block] = False

@@ -13,28 +13,36 @@ class DyingEnv(ParallelEnv):
     """Agent i leaves after ``i + 1`` steps (terminated); with ``horizon`` set, survivors are truncated there.
 
     Each agent's observation is ``[agent index, step]``; its reward is ``index + 1``; every action it
-    receives is recorded in ``received``. ``masks=True`` puts an ``action_mask`` (option 0 invalid) in the infos.
+    receives is recorded in ``received``. ``masks=True`` puts an ``action_mask`` (option 0 of every sub-action
+    invalid) in the infos, in Gymnasium's form (a tuple per ``MultiDiscrete``), ``masks="flat"`` as one flat array.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"name": "dying_v0", "render_modes": []}
 
     def __init__(
-        self, n_agents: int = 3, horizon: int | None = None, masks: bool = False, nvec: tuple[int, ...] = (3, 2)
+        self, n_agents: int = 3, horizon: int | None = None, masks: bool | str = False, nvec: tuple[int, ...] = (3, 2)
     ) -> None:
         self.possible_agents = [f"a{i}" for i in range(n_agents)]
         self.agents: list[str] = []
         self.horizon, self.masks = horizon, masks
         self.nvec = np.array(nvec)
+        self._obs_spaces: dict[str, spaces.Box] = {}
+        self._act_spaces: dict[str, spaces.Space] = {}
         self.render_mode = None
         self.received: list[dict[str, Any]] = []
         self.t = 0
         self.state_space = spaces.Box(-np.inf, np.inf, (1,), dtype=np.float32)
 
     def observation_space(self, agent: str) -> spaces.Box:
-        return spaces.Box(-100.0, 100.0, (2,), dtype=np.float32)
+        if agent not in self._obs_spaces:  # memoised: the same object per agent, as PettingZoo's API test asks
+            self._obs_spaces[agent] = spaces.Box(-100.0, 100.0, (2,), dtype=np.float32)
+        return self._obs_spaces[agent]
 
     def action_space(self, agent: str) -> spaces.Space:
-        return spaces.Discrete(int(self.nvec[0])) if len(self.nvec) == 1 else spaces.MultiDiscrete(self.nvec)
+        if agent not in self._act_spaces:
+            nvec = self.nvec
+            self._act_spaces[agent] = spaces.Discrete(int(nvec[0])) if len(nvec) == 1 else spaces.MultiDiscrete(nvec)
+        return self._act_spaces[agent]
 
     def state(self) -> np.ndarray:
         return np.array([self.t], dtype=np.float32)
@@ -46,9 +54,11 @@ class DyingEnv(ParallelEnv):
         infos: dict[str, dict[str, Any]] = {a: {"team_fact": 7, "own": self.possible_agents.index(a)} for a in self.agents}
         if self.masks:
             for info in infos.values():
-                mask = np.ones(int(self.nvec.sum()), dtype=np.int8)
-                mask[0] = 0
-                info["action_mask"] = mask
+                parts = [np.ones(int(n), dtype=np.int8) for n in self.nvec]
+                for part in parts:
+                    part[0] = 0
+                flat = self.masks == "flat" or len(parts) == 1
+                info["action_mask"] = np.concatenate(parts) if flat else tuple(parts)
         return infos
 
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict, dict]:

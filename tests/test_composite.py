@@ -199,13 +199,24 @@ def test_action_masks_are_translated(composite: str) -> None:
     env = CompositeActionWrapper(base, steps_per_decision=2, composite=composite)
     _, infos = env.reset()
     mask = infos["a0"]["action_mask"]
-    assert mask.dtype == np.int8
-    if composite == "split":
-        assert mask.tolist() == [0, 1, 1, 1, 1, 1]
+    if composite == "split":  # Gymnasium's MultiDiscrete form: one int8 mask per sub-action
+        assert isinstance(mask, tuple) and all(part.dtype == np.int8 for part in mask)
+        assert [part.tolist() for part in mask] == [[0, 1, 1], [1, 1, 1]]
     else:
+        assert mask.dtype == np.int8
         assert mask.tolist() == [int(decode_product(a, 3, 2)[0] != 0) for a in range(9)] == [0, 0, 0, 1, 1, 1, 1, 1, 1]
+    for _ in range(20):  # Gymnasium samples with the mask: the first primitive is never the invalid option 0
+        action = env.action_space("a0").sample(mask=mask)
+        assert (action[0] if composite == "split" else decode_product(int(action), 3, 2)[0]) != 0
     _, _, _, _, infos = env.step({"a0": [1, 2] if composite == "split" else 5, "a1": [1, 2] if composite == "split" else 5})
-    assert infos["a1"]["executed_steps"] == 1 and len(infos["a1"]["action_mask"]) == (6 if composite == "split" else 9)
+    mask = infos["a1"]["action_mask"]
+    assert infos["a1"]["executed_steps"] == 1 and (len(mask) == 2 if composite == "split" else mask.shape == (9,))
+
+
+@pytest.mark.parametrize("composite", ["split", "product"])
+def test_masked_composite_view_passes_the_parallel_api_test(composite: str) -> None:
+    base = DyingEnv(n_agents=2, nvec=(3,), masks=True, horizon=6)
+    parallel_api_test(CompositeActionWrapper(base, steps_per_decision=2, composite=composite), num_cycles=20)
 
 
 def test_bad_arguments_raise() -> None:

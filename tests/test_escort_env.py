@@ -1,6 +1,5 @@
 """EscortEnv (envs/escort): PettingZoo API, spaces, masks, death masking, bad input, calibration, scripted policy."""
 
-
 import gymnasium
 import numpy as np
 import pytest
@@ -34,8 +33,7 @@ def _random_rollout(env, steps, seed, use_masks=True):
         actions = {}
         for a in env.agents:
             if use_masks:
-                mask = infos[a]["action_mask"].astype(bool)
-                parts = np.split(mask, np.cumsum(env.nvec)[:-1])
+                parts = [np.asarray(p, dtype=bool) for p in infos[a]["action_mask"]]
                 actions[a] = np.array([rng.choice(np.flatnonzero(p)) for p in parts])
             else:
                 actions[a] = rng.integers(0, env.nvec)
@@ -56,9 +54,31 @@ def test_parallel_api():
     parallel_api_test(parallel_env(), num_cycles=1000)
 
 
-@pytest.mark.parametrize("kwargs", [{"variant": "reduced"}, {"level": "jam3"}, {"n_agents": 1}])
+@pytest.mark.parametrize(
+    "kwargs",
+    [{"variant": "reduced"}, {"n_agents": 1}]
+    + [{"level": level, "variant": variant} for level in ("recon", "jam3", "jam6") for variant in ("paper", "reduced")],
+)
 def test_parallel_api_other_configurations(kwargs):
     parallel_api_test(parallel_env(**kwargs), num_cycles=300)
+
+
+@pytest.mark.parametrize("level", ["recon", "jam3", "jam6", "full"])
+@pytest.mark.parametrize("variant", ["paper", "reduced"])
+def test_masks_sample_valid_actions_in_every_level(level, variant):
+    """Gymnasium's ``sample(mask=...)`` with the env's masks draws only actions the masks allow."""
+    env = parallel_env(level=level, variant=variant)
+    _, infos = env.reset(seed=1)
+    for _ in range(40):
+        actions = {}
+        for a in env.agents:
+            mask = infos[a]["action_mask"]
+            action = env.action_space(a).sample(mask=mask)
+            assert all(part[choice] == 1 for part, choice in zip(mask, action))
+            actions[a] = action
+        *_, infos = env.step(actions)
+        if not env.agents:
+            _, infos = env.reset()
 
 
 def test_parallel_seed():
@@ -99,7 +119,7 @@ def test_levels_and_variants(level, variant, nvec):
     env = parallel_env(level=level, variant=variant)
     assert env.action_space("uav_0").nvec.tolist() == nvec
     _, infos = env.reset(seed=3)
-    assert infos["uav_0"]["action_mask"].shape == (sum(nvec),)
+    assert [len(part) for part in infos["uav_0"]["action_mask"]] == nvec
     if level.startswith("jam"):
         k = int(level[3:])
         assert len(env.rank_order) == k and env.ranked.sum() == k
@@ -264,7 +284,8 @@ def test_reconnaissance_reward_and_ranking():
 
 
 def _sub_masks(env, mask):
-    return np.split(mask.astype(bool), np.cumsum(env.nvec)[:-1])
+    assert isinstance(mask, tuple) and len(mask) == len(env.nvec)  # Gymnasium's MultiDiscrete form
+    return [np.asarray(part, dtype=bool) for part in mask]
 
 
 def test_masks_shape_and_never_empty():
@@ -272,7 +293,7 @@ def test_masks_shape_and_never_empty():
         env = parallel_env(variant=variant)
         _, infos = env.reset(seed=0)
         mask = infos["uav_0"]["action_mask"]
-        assert mask.dtype == np.int8 and mask.shape == (int(env.nvec.sum()),)
+        assert all(part.dtype == np.int8 for part in mask) and [len(part) for part in mask] == env.nvec.tolist()
         jam = _sub_masks(env, mask)[3]
         # Nothing ranked yet: in "paper" only slot 1 (a no-op) stays valid, in "reduced" only "no jamming".
         assert jam.tolist() == [True] + [False] * (len(jam) - 1)

@@ -48,8 +48,8 @@ def _assert_same_outputs(out_a, out_b, where):
     for agent, info in info_a.items():
         other = info_b[agent]
         assert info.keys() == other.keys(), where
-        assert other["action_mask"].dtype == np.int8
-        assert np.array_equal(other["action_mask"], info["action_mask"]), (where, agent)
+        assert all(part.dtype == np.int8 for part in other["action_mask"])
+        assert np.array_equal(np.concatenate(other["action_mask"]), np.concatenate(info["action_mask"])), (where, agent)
         assert other["alive"] is info["alive"], where
         if "episode_metrics" in info:
             assert info["episode_metrics"].keys() == other["episode_metrics"].keys()
@@ -202,11 +202,11 @@ def test_compiled_outputs_are_fresh_arrays_and_state_is_live():
     env = parallel_env()
     obs, infos = env.reset(seed=2)
     rng = np.random.default_rng(2)
-    first_obs, first_mask = obs["uav_0"].copy(), infos["uav_0"]["action_mask"].copy()
+    first_obs, first_mask = obs["uav_0"].copy(), np.concatenate(infos["uav_0"]["action_mask"])
     pos = env.uav_pos
     obs2, *_ = env.step(_actions(env, rng))
     np.testing.assert_array_equal(obs["uav_0"], first_obs)  # earlier outputs are not overwritten
-    np.testing.assert_array_equal(infos["uav_0"]["action_mask"], first_mask)
+    np.testing.assert_array_equal(np.concatenate(infos["uav_0"]["action_mask"]), first_mask)
     assert not np.shares_memory(obs2["uav_0"], obs2["uav_1"])
     assert env.uav_pos is pos  # the state is updated in place
     env._m["blue_guided_fire"] += 2  # the counters are a live view of the kernel's

@@ -101,15 +101,34 @@ def test_truncation_is_flagged_for_bootstrapping():
     assert dones[0] and infos[0]["TimeLimit.truncated"]
 
 
-def test_info_state_masks_and_shared_keys():
-    env = TeamEnv(DyingEnv(n_agents=2, masks=True))
+@pytest.mark.parametrize("masks", [True, "flat"])
+def test_info_state_masks_and_shared_keys(masks):
+    env = TeamEnv(DyingEnv(n_agents=2, masks=masks))  # Gymnasium's tuple form and sb3-contrib's flat form
     _, info = env.reset()
     assert info["state"].tolist() == [0.0]
     assert info["team_fact"] == 7  # equal in every agent's info: lifted
     assert "own" not in info  # differs between agents: only in agent_infos
     assert info["agent_infos"]["a1"]["own"] == 1
     assert env.provides_action_masks
-    assert info["action_masks"].tolist() == [False, True, True, True, True] * 2
+    # nvec (3, 2), option 0 of each sub-action invalid: [F, T, T | F, T] per agent
+    assert info["action_masks"].tolist() == [False, True, True, False, True] * 2
+    assert env.action_masks().tolist() == info["action_masks"].tolist()
+
+
+@pytest.mark.parametrize(
+    "bad, match",
+    [
+        ((np.ones(3, dtype=np.int8),), "1 parts, expected one per sub-action"),
+        ((np.ones(3, dtype=np.int8), np.ones(3, dtype=np.int8)), r"Sub-action 1's mask has shape \(3,\)"),
+        (np.ones(4, dtype=np.int8), r"shape \(4,\), expected \(5,\)"),
+    ],
+)
+def test_wrong_mask_shapes_name_the_agent(bad, match):
+    base = DyingEnv(n_agents=2)
+    original = base._infos
+    base._infos = lambda: {a: {**info, "action_mask": bad} for a, info in original().items()}
+    with pytest.raises(ValueError, match=f"Agent 'a0'.*{match}"):
+        TeamEnv(base).reset()
 
 
 def test_seeded_reset_is_reproducible():

@@ -75,8 +75,10 @@ Levels (thesis 6.3.2, the "complexity grows" experiment, per-agent sizes for ``"
                                                                           ``[5,3,3,7,4,3]``
 ==========  ============================================================  ==================
 
-Action masks: ``infos[agent]["action_mask"]`` is a flat ``int8`` array of length
-``sum(nvec)``, the sub-actions' masks concatenated (1 = the option can have an effect). A
+Action masks: ``infos[agent]["action_mask"]`` is Gymnasium's form for ``MultiDiscrete``, a tuple
+of ``int8`` arrays, one per sub-action (1 = the option can have an effect), so
+``action_space(agent).sample(mask=infos[agent]["action_mask"])`` draws a valid action; the team view
+concatenates them into sb3-contrib's flat mask (``envs/masks.py``). A
 flight direction that would leave the map, and a jam-target slot (or reduced jam option)
 naming no ranked radar, are masked. With no radar ranked, slot 1 stays valid (a no-op) so no
 sub-action's mask is all zero. A destroyed UAV's mask allows only option 0 of each
@@ -237,6 +239,7 @@ from pettingzoo import ParallelEnv
 
 from envs.escort import fast_step, physics
 from envs.escort.config import EscortConfig
+from envs.masks import mask_slices
 
 #: Level name -> number of pre-known radars (``None``: none, reconnaissance on).
 LEVELS: dict[str, int | None] = {"recon": None, "jam3": 3, "jam6": 6, "full": None}
@@ -331,6 +334,7 @@ class EscortEnv(ParallelEnv):
             nvec += [self.n_slots, 4, 3] if variant == "paper" else [1 + 3 * self.n_slots]
         self.nvec = np.array(nvec, dtype=np.int64)
         self._offsets = np.concatenate([[0], np.cumsum(self.nvec)])
+        self._mask_slices = mask_slices(self.nvec)  # one slice of the flat mask per sub-action
         self._col_scan = 2 if self.has_recon else -1
         self._col_jam = 3 if self.has_recon else 2
 
@@ -627,7 +631,7 @@ class EscortEnv(ParallelEnv):
             self._fast.bind()  # the compiled step takes over the state (same values, its own buffers)
         obs = self._observations()
         masks = self._action_masks()
-        infos = {a: {"action_mask": mk, "alive": True} for a, mk in zip(self.agents, masks)}
+        infos = {a: {"action_mask": self._split_mask(mk), "alive": True} for a, mk in zip(self.agents, masks)}
         return obs, infos
 
     def _draw_layout(self, seed: int | None) -> None:
@@ -726,7 +730,9 @@ class EscortEnv(ParallelEnv):
         rewards = dict.fromkeys(agents, reward)
         terms = dict.fromkeys(agents, terminated)
         truncs = dict.fromkeys(agents, truncated)
-        infos = {a: {"action_mask": mk, "alive": live} for a, mk, live in zip(agents, masks, self.alive.tolist())}
+        infos = {
+            a: {"action_mask": self._split_mask(mk), "alive": live} for a, mk, live in zip(agents, masks, self.alive.tolist())
+        }
         if terminated or truncated:
             metrics = self.episode_metrics()
             for a in agents:
@@ -1167,12 +1173,16 @@ class EscortEnv(ParallelEnv):
             mask[np.ix_(dead, self._offsets[:-1])] = 1
         return mask
 
-    def action_masks(self) -> dict[str, NDArray[np.int8]]:
+    def _split_mask(self, row: NDArray[np.int8]) -> tuple[NDArray[np.int8], ...]:
+        """One agent's flat mask row as Gymnasium's tuple of per-sub-action views."""
+        return tuple(row[s] for s in self._mask_slices)
+
+    def action_masks(self) -> dict[str, tuple[NDArray[np.int8], ...]]:
         """The current action masks (as in ``infos[agent]["action_mask"]``).
 
-        :return: agent -> flat ``int8`` mask of length ``sum(nvec)``
+        :return: agent -> tuple of ``int8`` masks, one per sub-action
         """
-        return dict(zip(self.possible_agents, self._action_masks()))
+        return {a: self._split_mask(row) for a, row in zip(self.possible_agents, self._action_masks())}
 
     def state(self) -> NDArray[np.float32]:
         """The global state (``state_space``), for centralised critics.
