@@ -13,6 +13,7 @@ import time
 
 import gymnasium as gym
 import numpy as np
+import torch as th
 from stable_baselines3.common.env_util import make_vec_env
 
 import envs
@@ -57,23 +58,39 @@ def evaluate(env_id: str, policy, episodes: int, seed: int) -> np.ndarray:
     return np.asarray(returns)
 
 
+class _HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
+    """The module docstring as written, and every option's default in ``--help``."""
+
+
 def main(argv: list[str] | None = None) -> None:
     """Parse the arguments, train, evaluate and print the result.
 
     :param argv: command-line arguments (None: ``sys.argv``)
     """
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--env", default=None, help="registered env id (default: the best available)")
+    parser = argparse.ArgumentParser(prog="python -m sb3_ma2dbt", description=__doc__, formatter_class=_HelpFormatter)
+    parser.add_argument("--env", default=None, help="registered env id; unset: the best available")
     parser.add_argument("--timesteps", type=int, default=20_000, help="training budget in team-steps")
     parser.add_argument("--n-envs", type=int, default=4, help="parallel envs (DummyVecEnv)")
     parser.add_argument("--seed", type=int, default=0, help="training seed")
     parser.add_argument("--eval-episodes", type=int, default=10, help="evaluation episodes (seeds 10_000, ...)")
     parser.add_argument("--save", default=None, help="save the trained model to this zip")
+    parser.add_argument(
+        "--num-threads",
+        type=int,
+        default=1,
+        help="torch threads (0 or less: torch's default, one per core); one thread keeps a busy machine from "
+        "slowing training many times over (docs/results/threads.md)",
+    )
     args = parser.parse_args(argv)
+    if args.num_threads > 0:
+        th.set_num_threads(args.num_threads)
     env_id = args.env or available_env()
     if env_id not in gym.registry:
         parser.error(f"unknown env id {env_id!r}; registered by this package: {sorted(envs.ENV_MODULES)}")
-    print(f"Training MA2DBT on {env_id} for {args.timesteps} team-steps ({args.n_envs} envs, seed {args.seed})")
+    print(
+        f"Training MA2DBT on {env_id} for {args.timesteps} team-steps "
+        f"({args.n_envs} envs, seed {args.seed}, {th.get_num_threads()} torch threads)"
+    )
     venv = make_vec_env(env_id, n_envs=args.n_envs, seed=args.seed)
     model = MA2DBT("MlpPolicy", venv, seed=args.seed, n_steps=max(1, 256 // args.n_envs), batch_size=256)
     start = time.perf_counter()

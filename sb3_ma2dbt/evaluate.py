@@ -50,11 +50,16 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch as th
-from rl_zoo3 import utils as zoo_utils
 from stable_baselines3.common.base_class import BaseAlgorithm
 
-from sb3_ma2dbt.info import system_info
+from sb3_ma2dbt.common.extras import missing_extra
 from sb3_ma2dbt.common.save_util import as_zip_path, saved_algorithm
+from sb3_ma2dbt.info import system_info
+
+try:
+    from rl_zoo3 import utils as zoo_utils
+except ModuleNotFoundError as error:
+    missing_extra("zoo", error)
 from sb3_ma2dbt.zoo import (
     ZooInputError,
     algorithm_for_class,

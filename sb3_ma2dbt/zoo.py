@@ -38,6 +38,7 @@ import argparse
 import contextlib
 import difflib
 import importlib
+import importlib.resources
 import inspect
 import os
 import sys
@@ -48,17 +49,25 @@ from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
-import optuna
 import yaml
-from huggingface_sb3 import EnvironmentName
-from rl_zoo3 import hyperparams_opt
-from rl_zoo3 import utils as zoo_utils
-from rl_zoo3.exp_manager import ExperimentManager
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import SubprocVecEnv, VecEnv, VecMonitor
 from torch import nn
 
 import envs
+from sb3_ma2dbt.common.callbacks import TeamEvalCallback
+from sb3_ma2dbt.common.extras import missing_extra
+
+try:
+    import optuna
+    from huggingface_sb3 import EnvironmentName
+    from rl_zoo3 import exp_manager as zoo_exp_manager
+    from rl_zoo3 import hyperparams_opt
+    from rl_zoo3 import utils as zoo_utils
+    from rl_zoo3.callbacks import TrialEvalCallback
+    from rl_zoo3.exp_manager import ExperimentManager
+except ModuleNotFoundError as error:  # the zoo extra: one line naming the pip install, not a traceback
+    missing_extra("zoo", error)
 
 __all__ = [
     "ALGORITHMS",
@@ -108,8 +117,17 @@ ALGORITHMS: dict[str, str] = {
 #: Algorithms of :data:`ALGORITHMS` that failed to import, with the reason (filled by :func:`register`).
 UNAVAILABLE: dict[str, str] = {}
 
-#: The folder of ``<algo>.yml`` configs (the repository's ``zoo_configs/``).
-CONFIG_DIR = Path(__file__).resolve().parent.parent / "zoo_configs"
+
+def _config_dir() -> Path:
+    """The repository's ``zoo_configs/``, installed as the package ``sb3_ma2dbt.zoo_configs`` (setup.py)."""
+    try:
+        return Path(str(importlib.resources.files("sb3_ma2dbt.zoo_configs")))
+    except ModuleNotFoundError:  # a source tree on the path, not installed
+        return Path(__file__).resolve().parent.parent / "zoo_configs"
+
+
+#: The folder of ``<algo>.yml`` configs, found in a wheel install as in an editable one or a source tree.
+CONFIG_DIR = _config_dir()
 
 #: Keys of a config entry that the RL Zoo consumes itself (not passed to the algorithm).
 ZOO_KEYS = frozenset(
@@ -173,7 +191,15 @@ def register() -> dict[str, type[BaseAlgorithm]]:
         zoo_utils.ALGOS[name] = cls
         hyperparams_opt.HYPERPARAMS_SAMPLER[name] = SAMPLERS[name]
         hyperparams_opt.HYPERPARAMS_CONVERTER[name] = CONVERTERS[name]
+    # --eval-freq and the -optimize trials evaluate with the env's action masks (sb3_ma2dbt.common.callbacks);
+    # for a model or an env without masks they evaluate exactly as rl_zoo3's own callbacks.
+    zoo_exp_manager.EvalCallback = TeamEvalCallback
+    zoo_exp_manager.TrialEvalCallback = TeamTrialEvalCallback
     return registered
+
+
+class TeamTrialEvalCallback(TrialEvalCallback, TeamEvalCallback):
+    """rl_zoo3's ``TrialEvalCallback`` (reports to Optuna, prunes) evaluating with action masks (``TeamEvalCallback``)."""
 
 
 def algorithm_for_class(class_path: str | None) -> str | None:

@@ -233,6 +233,7 @@ def test_bad_input():
         MA2DBT("MlpPolicy", "CartPole-v1")
     with pytest.raises(TypeError, match="Box action space"):
         MA2DBT("MlpPolicy", "Pendulum-v1")
+
     class UnequalTeam(gym.Env):
         observation_space = gym.spaces.Box(-1, 1, (2, 3))
         action_space = gym.spaces.MultiDiscrete([3, 2, 3, 3])

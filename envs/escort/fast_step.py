@@ -3,7 +3,7 @@
 Why. A step of the numpy implementation is ~200 small numpy operations (~1.6 us each on a 2-core machine), so it
 cannot go much below ~350 us whatever the vectorisation; the goal is 200 us (5,000 team-steps/s for 6 UAVs). Here
 the whole step except the action checks and the random draws is plain C99 (``_C_SOURCE``), compiled once with the
-system C compiler by :func:`sb3_ma2dbt.common.native.build` into the package's cache folder and called through
+system C compiler by :func:`envs.native.build` into the package's cache folder and called through
 ``ctypes``. Without a compiler :func:`load_library` returns None with one warning and the env uses numpy.
 
 What runs where, per step (the numpy methods of the env named in brackets):
@@ -56,7 +56,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from sb3_ma2dbt.common import native
+from envs import native
 
 if TYPE_CHECKING:
     from envs.escort.env import EscortEnv

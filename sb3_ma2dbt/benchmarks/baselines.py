@@ -54,9 +54,7 @@ def build(algo: str, env_id: str, seed: int, budget: int) -> Any:
     # The page was produced with the counterfactual baseline for both transformer rows (MA2DBT's default when
     # it ran); it is pinned here so that the command reproduces the page.
     if algo == "MA2DBT":
-        return MA2DBT(
-            "MlpPolicy", env_id, baseline="counterfactual", batch_size=256, seed=seed, device="cpu", **PPO_COMMON
-        )
+        return MA2DBT("MlpPolicy", env_id, baseline="counterfactual", batch_size=256, seed=seed, device="cpu", **PPO_COMMON)
     if algo == "MAT":
         mat_policy = {"block": "vanilla", "split_actions": False}
         return MA2DBT(

@@ -51,8 +51,12 @@ def check_saved_algorithm(cls: type, path: Any) -> None:
 
     :param cls: the loading algorithm class
     :param path: the zip (path or file-like)
+    :raises FileNotFoundError: when ``path`` names no file (neither as given nor with ``.zip`` appended)
     """
-    saved = saved_algorithm(as_zip_path(path))
+    path_or_file = as_zip_path(path)
+    if isinstance(path_or_file, (str, pathlib.Path)) and not pathlib.Path(path_or_file).is_file():
+        raise FileNotFoundError(f"No such model zip: {path!s}" + ("" if str(path).endswith(".zip") else " (nor with .zip)"))
+    saved = saved_algorithm(path_or_file)
     expected = f"{cls.__module__}.{cls.__qualname__}"
     if saved != expected:
         raise ValueError(

@@ -1,0 +1,132 @@
+"""A fresh install: the wheel ships zoo_configs/, envs/ stand alone, clear errors for a missing zip or extra,
+and constraints/oldest.txt in step with setup.cfg's lower bounds."""
+
+import configparser
+import os
+import pathlib
+import subprocess
+import sys
+import zipfile
+
+import pytest
+from packaging.requirements import Requirement
+from packaging.version import Version
+
+from sb3_ma2dbt import IPPO, MA2DBT, MA2DT, MADDPG, MAPPO, MAT
+from sb3_ma2dbt.common.extras import COMMANDS, EXTRAS
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+
+
+def _run(code: str, cwd: pathlib.Path, env: dict | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-c", code], cwd=cwd, capture_output=True, text=True, timeout=300, env=env)
+
+
+def test_import_envs_loads_neither_torch_nor_sb3_ma2dbt(tmp_path):
+    code = (
+        "import sys, envs, envs.escort, envs.masks, envs.composite\n"
+        "env = envs.escort.parallel_env(); env.reset(seed=0)\n"
+        "heavy = {'torch', 'stable_baselines3', 'sb3_contrib', 'sb3_ma2dbt'}\n"
+        "print(sorted({m.split('.')[0] for m in sys.modules} & heavy))"
+    )
+    out = _run(code, tmp_path, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]"
+
+
+@pytest.mark.parametrize("cls", [MA2DBT, MA2DT, MAT, MAPPO, MADDPG, IPPO])
+def test_loading_a_missing_zip_names_the_path(cls, tmp_path):
+    missing = tmp_path / "nowhere" / "model.zip"
+    with pytest.raises(FileNotFoundError, match=r"No such model zip: .*nowhere.*model\.zip"):
+        cls.load(missing)
+    with pytest.raises(FileNotFoundError, match=r"nowhere.*model \(nor with \.zip\)"):
+        cls.load(tmp_path / "nowhere" / "model")
+
+
+@pytest.mark.parametrize("module", sorted(COMMANDS))
+def test_a_missing_zoo_extra_is_one_line_naming_the_install(module, tmp_path):
+    # Block rl_zoo3's import (as if the zoo extra were not installed), then run the command as `python -m`.
+    code = (
+        "import runpy, sys\n"
+        "sys.modules['rl_zoo3'] = None\n"
+        f"sys.argv = [{module!r}, '--help']\n"
+        f"runpy.run_module({module!r}, run_name='__main__', alter_sys=True)\n"
+    )
+    out = _run(code, tmp_path, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert out.returncode == 1
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1, out.stderr
+    assert lines[0].startswith(f"{COMMANDS[module]}: error: rl_zoo3") and 'pip install "sb3_ma2dbt[zoo]"' in lines[0]
+
+
+def test_a_missing_extra_in_a_library_import_is_an_exception_naming_the_install(tmp_path):
+    code = "import sys\nsys.modules['rl_zoo3'] = None\nimport sb3_ma2dbt.zoo\n"
+    out = _run(code, tmp_path, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert out.returncode == 1
+    assert "MissingExtraError: rl_zoo3 not installed; install the 'zoo' extra: pip install \"sb3_ma2dbt[zoo]\"" in out.stderr
+
+
+def _requirements() -> dict[str, list[Requirement]]:
+    cfg = configparser.ConfigParser()
+    cfg.read(ROOT / "setup.cfg")
+    lines = {"install_requires": cfg["options"]["install_requires"]}
+    lines.update(cfg["options.extras_require"])
+    return {key: [Requirement(line) for line in value.strip().splitlines() if line.strip()] for key, value in lines.items()}
+
+
+def test_every_dependency_has_both_bounds_and_extras_name_their_modules():
+    for where, requirements in _requirements().items():
+        for req in requirements:
+            ops = {spec.operator for spec in req.specifier}
+            assert ops == {">=", "<"} or ops == {"=="}, f"{where}: {req} needs a tested lower and a breaking upper bound"
+    declared = {req.name.replace("-", "_").lower() for req in _requirements()["zoo"]}
+    assert {m.lower() for m in EXTRAS["zoo"]} <= declared
+    assert "tensorboard" in {req.name for req in _requirements()["tensorboard"]}
+
+
+def test_oldest_constraints_pin_every_lower_bound():
+    pins = {}
+    for line in (ROOT / "constraints" / "oldest.txt").read_text().splitlines():
+        line = line.split("#")[0].strip()
+        if line:
+            req = Requirement(line)
+            pins[req.name.lower()] = Version(next(iter(req.specifier)).version)
+    for where, requirements in _requirements().items():
+        for req in requirements:
+            if req.name == "torch":  # a CPU wheel of an older torch is not installable here (docs/versions.md)
+                continue
+            lower = [Version(s.version) for s in req.specifier if s.operator in (">=", "==")]
+            assert pins.get(req.name.lower()) == lower[0], (
+                f"{where}: {req} but constraints/oldest.txt pins {pins.get(req.name)}"
+            )
+
+
+def test_the_wheel_ships_the_zoo_configs_and_the_clis_find_them(tmp_path):
+    build = subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(tmp_path / "dist"), str(ROOT)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert build.returncode == 0, build.stderr[-2000:]
+    (wheel,) = (tmp_path / "dist").glob("sb3_ma2dbt-*.whl")
+    names = set(zipfile.ZipFile(wheel).namelist())
+    configs = sorted(p.name for p in (ROOT / "zoo_configs").glob("*.yml"))
+    assert configs and all(f"sb3_ma2dbt/zoo_configs/{name}" in names for name in configs)
+    # Installed from the wheel alone (no source tree on the path), the zoo finds every config without -conf.
+    target = tmp_path / "site"
+    install = subprocess.run(
+        [sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target", str(target), str(wheel)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert install.returncode == 0, install.stderr[-2000:]
+    code = (
+        "import sb3_ma2dbt, sb3_ma2dbt.zoo as zoo\n"
+        f"assert sb3_ma2dbt.__file__.startswith({str(target)!r}), sb3_ma2dbt.__file__\n"
+        "print(' '.join(sorted(p.name for p in zoo.CONFIG_DIR.glob('*.yml'))), zoo.config_path('ma2dbt').is_file())"
+    )
+    out = _run(code, tmp_path, env={**os.environ, "PYTHONPATH": str(target)})
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split() == [*configs, "True"]
