@@ -13,7 +13,7 @@ from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.logger import configure
 
 from sb3_ma2dbt import TeamEnv
-from sb3_ma2dbt.common.maddpg_policies import straight_through_gumbel
+from sb3_ma2dbt.maddpg.policies import straight_through_gumbel
 from sb3_ma2dbt.maddpg import MADDPG
 from sb3_ma2dbt.mappo import MAPPO
 from tests.dummy_envs import DyingEnv

@@ -16,8 +16,8 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedul
 from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_ma2dbt.common.maddpg_buffers import TeamReplayBuffer, TeamReplayBufferSamples
-from sb3_ma2dbt.common.maddpg_policies import MADDPGPolicy
+from sb3_ma2dbt.maddpg.buffers import TeamReplayBuffer, TeamReplayBufferSamples
+from sb3_ma2dbt.maddpg.policies import MADDPGPolicy
 from sb3_ma2dbt.common.policies import team_spaces
 from sb3_ma2dbt.common.team_algorithm import TeamAlgorithm
 from sb3_ma2dbt.maddpg.policies import MlpPolicy
@@ -46,7 +46,7 @@ class MADDPG(TeamAlgorithm, OffPolicyAlgorithm):
     SB3's DDPG/TD3 accept only Box actions; here every agent's composite discrete action (its
     sub-actions of the team view's ``MultiDiscrete``) is drawn by its own actor as one straight-through
     Gumbel-softmax sample per sub-action, and every agent has a centralised critic over all observations
-    and all one-hot actions (:class:`~sb3_ma2dbt.common.maddpg_policies.MADDPGPolicy`). One update
+    and all one-hot actions (:class:`~sb3_ma2dbt.maddpg.policies.MADDPGPolicy`). One update
     (every ``train_freq`` steps, ``gradient_steps`` times) samples one batch for all agents and:
 
     1. critics: y = r + γ (1 − done) Q'_i(o′, a′) with a′ sampled from the target actors on o′ (masked by

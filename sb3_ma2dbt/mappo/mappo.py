@@ -17,8 +17,8 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedul
 from stable_baselines3.common.utils import FloatSchedule, explained_variance, obs_as_tensor
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
-from sb3_ma2dbt.common.mappo_buffers import MAPPORolloutBuffer
-from sb3_ma2dbt.common.mappo_policies import MAPPOPolicy
+from sb3_ma2dbt.mappo.buffers import MAPPORolloutBuffer
+from sb3_ma2dbt.mappo.policies import MAPPOPolicy
 from sb3_ma2dbt.common.policies import team_spaces
 from sb3_ma2dbt.common.team_algorithm import TeamAlgorithm
 from sb3_ma2dbt.mappo.policies import MlpPolicy
