@@ -1,7 +1,7 @@
 """This package's algorithms inside the RL Zoo (``rl_zoo3``): registration, config checks, tuning samplers.
 
 The RL Zoo takes a custom algorithm through three plain dicts that its commands read when they run
-(``../shared/specs/sb3-integration.md``, "The RL Zoo with a custom algorithm"):
+(``docs/sb3_integration.md``, "The RL Zoo with a custom algorithm"):
 
 * ``rl_zoo3.utils.ALGOS`` — name → class (``train``, ``enjoy`` and ``record_video`` build ``--algo``'s
   choices from it);
@@ -55,6 +55,7 @@ from stable_baselines3.common.vec_env import SubprocVecEnv, VecEnv, VecMonitor
 from torch import nn
 
 import envs
+from sb3_ma2dbt import registry
 from sb3_ma2dbt.common.callbacks import TeamEvalCallback
 from sb3_ma2dbt.common.extras import missing_extra
 
@@ -98,21 +99,16 @@ __all__ = [
     "register",
     "report_errors",
     "run_zoo_command",
+    "sample_ma2dbt_params",
+    "sample_ma2dt_params",
     "sample_maddpg_params",
     "sample_mappo_params",
+    "sample_mat_params",
     "saved_env_kwargs",
 ]
 
-#: RL Zoo name → ``"module:Class"`` of every algorithm of this package.
-ALGORITHMS: dict[str, str] = {
-    "ma2dbt": "sb3_ma2dbt.ma2dbt:MA2DBT",
-    "ma2dt": "sb3_ma2dbt.ma2dbt:MA2DT",
-    "ma2t": "sb3_ma2dbt.ma2dbt:MA2T",
-    "mat": "sb3_ma2dbt.ma2dbt:MAT",
-    "mappo": "sb3_ma2dbt.mappo:MAPPO",
-    "ippo": "sb3_ma2dbt.ippo:IPPO",
-    "maddpg": "sb3_ma2dbt.maddpg:MADDPG",
-}
+#: RL Zoo name → ``"module:Class"`` of every algorithm of this package (from :mod:`sb3_ma2dbt.registry`).
+ALGORITHMS: dict[str, str] = {name: entry.target for name, entry in registry.ALGORITHMS.items()}
 
 #: Algorithms of :data:`ALGORITHMS` that failed to import, with the reason (filled by :func:`register`).
 UNAVAILABLE: dict[str, str] = {}
@@ -167,8 +163,7 @@ def _import_algorithm(name: str) -> type[BaseAlgorithm]:
     :param name: the RL Zoo name (``"ma2dbt"``, ...)
     :return: the algorithm class
     """
-    module_name, class_name = ALGORITHMS[name].split(":")
-    return getattr(importlib.import_module(module_name), class_name)
+    return registry.resolve(ALGORITHMS[name])
 
 
 def register() -> dict[str, type[BaseAlgorithm]]:
@@ -823,24 +818,19 @@ def sample_maddpg_params(trial: optuna.Trial, n_actions: int, n_envs: int, addit
     return convert_maddpg_params(params)
 
 
-#: ``-optimize`` sampler of each algorithm (IPPO is SB3's PPO: the RL Zoo's own PPO sampler).
+#: ``-optimize`` sampler of MA2DBT: the PPO part, the width and depth, the baseline, the block and the order.
+sample_ma2dbt_params = make_transformer_sampler(tune_baseline=True, tune_block=True, tune_order=True)
+#: ``-optimize`` sampler of MA2DT and MA2T (a preset keeps the baseline and the block that define its row).
+sample_ma2dt_params = make_transformer_sampler(tune_baseline=False, tune_block=False, tune_order=True)
+#: ``-optimize`` sampler of MAT (one token per agent: no decision order to tune).
+sample_mat_params = make_transformer_sampler(tune_baseline=False, tune_block=False, tune_order=False)
+
+#: ``-optimize`` sampler of each algorithm, as :mod:`sb3_ma2dbt.registry` names it (IPPO: the RL Zoo's PPO sampler).
 SAMPLERS: dict[str, Callable[..., dict[str, Any]]] = {
-    "ma2dbt": make_transformer_sampler(tune_baseline=True, tune_block=True, tune_order=True),
-    "ma2dt": make_transformer_sampler(tune_baseline=False, tune_block=False, tune_order=True),
-    "ma2t": make_transformer_sampler(tune_baseline=False, tune_block=False, tune_order=True),
-    "mat": make_transformer_sampler(tune_baseline=False, tune_block=False, tune_order=False),
-    "mappo": sample_mappo_params,
-    "ippo": hyperparams_opt.sample_ppo_params,
-    "maddpg": sample_maddpg_params,
+    name: registry.resolve(entry.sampler) for name, entry in registry.ALGORITHMS.items()
 }
 
 #: Trial parameters → hyperparameters, for ``--trial-id`` (the inverse direction of each sampler's output).
 CONVERTERS: dict[str, Callable[[dict[str, Any]], dict[str, Any]]] = {
-    "ma2dbt": convert_transformer_params,
-    "ma2dt": convert_transformer_params,
-    "ma2t": convert_transformer_params,
-    "mat": convert_transformer_params,
-    "mappo": convert_mappo_params,
-    "ippo": hyperparams_opt.convert_onpolicy_params,
-    "maddpg": convert_maddpg_params,
+    name: registry.resolve(entry.converter) for name, entry in registry.ALGORITHMS.items()
 }

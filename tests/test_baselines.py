@@ -295,3 +295,24 @@ def test_presets():
 def test_unknown_baseline():
     with pytest.raises(ValueError, match="baseline"):
         MA2DBT("CoordinationGame-v0", baseline="coma")
+
+
+def test_the_baseline_registry_names_every_form_and_refuses_unknown_ones():
+    from sb3_ma2dbt.common.baselines import BASELINE_REGISTRY, CriticOutputs, get_baseline
+
+    assert list(BASELINE_REGISTRY) == ["gae", "q_minus_v", "counterfactual", "counterfactual_prefix", "optimal"]
+    assert not get_baseline("gae").needs_critic and get_baseline("gae").advantage is None
+    assert get_baseline("counterfactual_prefix").context == "prefix" and get_baseline("counterfactual").context == "all"
+    # One team-step, one agent, one token over two options: Q = (1, 3), π = (0.25, 0.75), option 1 taken, V = 2.
+    q = th.tensor([[[1.0, 3.0]]])
+    out = CriticOutputs(
+        q=q, q_joint=th.tensor([3.0]), probs=th.tensor([[[0.25, 0.75]]]), tokens=th.tensor([[1]]),
+        values=th.tensor([[2.0]]), token_agent=th.tensor([0]),
+    )  # fmt: skip
+    assert get_baseline("q_minus_v").advantage(out).item() == pytest.approx(3.0 - 2.0)
+    assert get_baseline("counterfactual").advantage(out).item() == pytest.approx(3.0 - (0.25 * 1 + 0.75 * 3))
+    # eq. 21's weights w = π (1 + ‖π‖² − 2π): ‖π‖² = 0.625 → w = (0.25 · 1.125, 0.75 · 0.125)
+    w0, w1 = 0.25 * 1.125, 0.75 * 0.125
+    assert get_baseline("optimal").advantage(out).item() == pytest.approx(3.0 - (w0 * 1 + w1 * 3) / (w0 + w1))
+    with pytest.raises(ValueError, match=r"Unknown baseline 'coma'; choose one of \('gae'"):
+        get_baseline("coma")

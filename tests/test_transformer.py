@@ -276,3 +276,72 @@ def test_dropout_only_in_training_forward() -> None:
         full = decoder(x, memory)
         cache = decoder.init_cache(memory)
         torch.testing.assert_close(decoder.step(x[:, :1], cache), full[:, :1], atol=1e-5, rtol=0)
+
+
+# ----------------------------------------------------------------------------------------------------------------------
+# The fast training pass against plain reference computations
+
+
+def _dextra_reference(unit: DExTra, x: torch.Tensor) -> torch.Tensor:
+    """DExTra written out from its definition: per-group loops, ``nn.GroupNorm``, an explicit feature shuffle."""
+    d_h = unit.layout.d_hidden
+    z = torch.nn.functional.silu(unit.in_norm(unit.in_proj(x)))  # (M, d_h)
+    h = z
+    for i, (layer, norm) in enumerate(zip(unit.layers, unit.norms, strict=True)):
+        g = layer.n_groups
+        outs = []
+        for k in range(g):
+            x_k = h[:, k * (h.shape[1] // g) : (k + 1) * (h.shape[1] // g)]
+            if i > 0:
+                x_k = torch.cat([x_k, z], dim=1)  # input mixer
+            outs.append(x_k @ layer.weight[k] + layer.bias[k])
+        h = torch.nn.functional.silu(norm(torch.cat(outs, dim=1)))  # nn.GroupNorm over (M, w)
+        if i < len(unit.layers) - 1:
+            c = h.shape[1] // g
+            shuffled = torch.empty_like(h)
+            for k in range(g):
+                for j in range(c):
+                    shuffled[:, j * g + k] = h[:, k * c + j]
+            h = shuffled
+    assert h.shape[1] == unit.layout.d_out and z.shape[1] == d_h
+    return unit.out_proj(torch.cat([h, z], dim=1))
+
+
+@pytest.mark.parametrize(
+    ("d_model", "depth", "width_mult"), [(64, 4, 2.0), (64, 7, 3.0), (32, 4, 2.0), (128, 8, 2.0), (256, 5, 1.5)]
+)
+def test_dextra_forward_matches_per_group_reference(d_model: int, depth: int, width_mult: float) -> None:
+    torch.manual_seed(0)
+    unit = DExTra(dextra_layout(d_model, depth, width_mult))
+    for norm in unit.norms:  # non-trivial affine, so a wrong group slice of it shows
+        torch.nn.init.normal_(norm.weight, 1.0, 0.5)
+        torch.nn.init.normal_(norm.bias, 0.0, 0.5)
+    x = torch.randn(2, 5, d_model)
+    expected = _dextra_reference(unit, x.reshape(-1, d_model)).view(2, 5, -1)
+    torch.testing.assert_close(unit(x), expected, atol=1e-5, rtol=1e-5)
+    grads = torch.autograd.grad(unit(x).square().sum(), list(unit.parameters()))
+    expected_grads = torch.autograd.grad(expected.square().sum(), list(unit.parameters()))
+    for got, want in zip(grads, expected_grads, strict=True):
+        torch.testing.assert_close(got, want, atol=1e-4, rtol=1e-4)
+
+
+def test_group_linear_matches_per_group_loop() -> None:
+    torch.manual_seed(0)
+    layer = GroupLinear(3, 4, 5)
+    x = torch.randn(7, 3, 4)
+    expected = torch.stack([x[:, k] @ layer.weight[k] + layer.bias[k] for k in range(3)], dim=1)
+    torch.testing.assert_close(layer(x), expected)
+
+
+@pytest.mark.parametrize("n_head", [1, 4])
+def test_causal_attention_matches_sdpa(n_head: int) -> None:
+    from sb3_ma2dbt.common.transformer import _causal_attention
+
+    torch.manual_seed(0)
+    q, k, v = (torch.randn(3, n_head, 9, 8, requires_grad=True) for _ in range(3))
+    expected = torch.nn.functional.scaled_dot_product_attention(q, k, v, is_causal=True)
+    got = _causal_attention(q, k, v)
+    torch.testing.assert_close(got, expected, atol=1e-6, rtol=1e-5)
+    grads = torch.autograd.grad(got.square().sum(), (q, k, v))
+    for got_g, want_g in zip(grads, torch.autograd.grad(expected.square().sum(), (q, k, v)), strict=True):
+        torch.testing.assert_close(got_g, want_g, atol=1e-5, rtol=1e-5)

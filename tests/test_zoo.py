@@ -29,7 +29,7 @@ from rl_zoo3 import hyperparams_opt
 from rl_zoo3 import utils as zoo_utils
 
 import envs
-from sb3_ma2dbt import enjoy, evaluate, record_video, train, zoo
+from sb3_ma2dbt import enjoy, evaluate, record_video, registry, train, zoo
 from sb3_ma2dbt.zoo import ALGORITHMS, ZooInputError, build_model
 
 th.set_num_threads(1)
@@ -37,15 +37,7 @@ REPO = Path(__file__).resolve().parent.parent
 ENV = "CoordinationGame-v0"
 REGISTERED = zoo.register()
 #: ``-params`` of a tiny training run of each algorithm (IPPO: 1 copy x 2 agents = 2 slots).
-TINY: dict[str, list[str]] = {
-    "ma2dbt": ["n_envs:2", "n_steps:8", "batch_size:16", "n_epochs:1"],
-    "ma2dt": ["n_envs:2", "n_steps:8", "batch_size:16", "n_epochs:1"],
-    "ma2t": ["n_envs:2", "n_steps:8", "batch_size:16", "n_epochs:1"],
-    "mat": ["n_envs:2", "n_steps:8", "batch_size:16", "n_epochs:1"],
-    "mappo": ["n_envs:2", "n_steps:8", "batch_size:16", "n_epochs:1"],
-    "ippo": ["n_envs:1", "n_steps:8", "batch_size:16", "n_epochs:1"],
-    "maddpg": ["n_envs:2", "learning_starts:8", "batch_size:16", "buffer_size:256", "train_freq:8"],
-}
+TINY: dict[str, list[str]] = {name: entry.zoo_params() for name, entry in registry.ALGORITHMS.items()}
 #: Every algorithm of the package (all must register: see test_every_algorithm_registers).
 ALGO_PARAMS = list(ALGORITHMS)
 
@@ -531,3 +523,15 @@ def test_two_optimize_workers_share_a_journal_file_study_and_trial_0_loads(tmp_p
 def test_two_optimize_workers_share_a_sqlite_study(tmp_path: Path) -> None:
     url = f"sqlite:///{tmp_path / 'study.db'}"
     _two_workers_share_one_study(tmp_path, url, lambda: url)
+
+
+# ---------------------------------------------------------------------------------------------- the registry
+def test_the_registry_is_the_zoos_list_and_every_entry_resolves() -> None:
+    assert list(ALGORITHMS) == list(registry.ALGORITHMS)
+    for name, entry in registry.ALGORITHMS.items():
+        assert registry.resolve(entry.target) is REGISTERED[name]
+        assert callable(registry.resolve(entry.sampler)) and callable(registry.resolve(entry.converter))
+        assert zoo.SAMPLERS[name] is registry.resolve(entry.sampler)
+        assert zoo.config_path(name).is_file(), f"zoo_configs/{name}.yml is missing"
+    with pytest.raises(KeyError, match=r"unknown algorithm 'nope'; registered: ma2dbt, ma2dt"):
+        registry.algorithm("nope")

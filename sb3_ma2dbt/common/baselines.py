@@ -28,22 +28,25 @@ w_a = π_a (1 + ‖π‖² − 2π_a).
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass
+
 import torch as th
 
 __all__ = [
     "BASELINES",
+    "BASELINE_REGISTRY",
     "CRITIC_BASELINES",
+    "AdvantageBaseline",
+    "CriticOutputs",
     "counterfactual_advantage",
     "expected_q",
+    "get_baseline",
     "optimal_advantage",
     "optimal_weights",
     "q_minus_v_advantage",
     "td_lambda_targets",
 ]
-
-BASELINES = ("gae", "q_minus_v", "counterfactual", "counterfactual_prefix", "optimal")
-#: Baselines that need the Q critic (and so the env's state or the joint observation).
-CRITIC_BASELINES = ("q_minus_v", "counterfactual", "counterfactual_prefix", "optimal")
 
 
 def _taken(q: th.Tensor, tokens: th.Tensor) -> th.Tensor:
@@ -137,3 +140,72 @@ def td_lambda_targets(rewards: th.Tensor, next_q: th.Tensor, dones: th.Tensor, g
         targets[t] = rewards[t] + gamma * not_done * bootstrap
         following = targets[t]
     return targets
+
+
+# ---------------------------------------------------------------------------------------------- the registry
+@dataclass(frozen=True)
+class CriticOutputs:
+    """What a critic baseline's advantage reads, for B team-steps of L tokens over m options.
+
+    :param q: ``(B, L, m)`` the critic's Q of every option of every token, in the baseline's context
+    :param q_joint: ``(B,)`` the critic's Q of the taken joint action
+    :param probs: ``(B, L, m)`` the masked policy's probabilities
+    :param tokens: ``(B, L)`` the taken options
+    :param values: ``(B, n)`` the actor's per-agent values
+    :param token_agent: ``(L,)`` the agent of every token
+    """
+
+    q: th.Tensor
+    q_joint: th.Tensor
+    probs: th.Tensor
+    tokens: th.Tensor
+    values: th.Tensor
+    token_agent: th.Tensor
+
+
+@dataclass(frozen=True)
+class AdvantageBaseline:
+    """One per-token advantage form (the table in this module's docstring).
+
+    :param name: the ``baseline=`` value
+    :param context: what the Q critic conditions on besides the state: ``"all"`` (every other token),
+        ``"prefix"`` (the earlier tokens), or None (no critic: GAE from the actor's V, in the rollout buffer)
+    :param advantage: ``(CriticOutputs) -> (B, L)`` advantages (None without a critic)
+    """
+
+    name: str
+    context: str | None
+    advantage: Callable[[CriticOutputs], th.Tensor] | None
+
+    @property
+    def needs_critic(self) -> bool:
+        """Whether the baseline needs the Q critic (and so the env's state or the joint observation)."""
+        return self.context is not None
+
+
+#: ``baseline=`` value -> its form; an algorithm looks its baseline up here, so an unknown name cannot fall through.
+BASELINE_REGISTRY: dict[str, AdvantageBaseline] = {
+    b.name: b
+    for b in (
+        AdvantageBaseline("gae", None, None),
+        AdvantageBaseline("q_minus_v", "all", lambda o: q_minus_v_advantage(o.q_joint, o.values, o.token_agent)),
+        AdvantageBaseline("counterfactual", "all", lambda o: counterfactual_advantage(o.q, o.probs, o.tokens)),
+        AdvantageBaseline("counterfactual_prefix", "prefix", lambda o: counterfactual_advantage(o.q, o.probs, o.tokens)),
+        AdvantageBaseline("optimal", "all", lambda o: optimal_advantage(o.q, o.probs, o.tokens)),
+    )
+}
+BASELINES = tuple(BASELINE_REGISTRY)
+#: Baselines that need the Q critic (and so the env's state or the joint observation).
+CRITIC_BASELINES = tuple(name for name, b in BASELINE_REGISTRY.items() if b.needs_critic)
+
+
+def get_baseline(name: str) -> AdvantageBaseline:
+    """The registered baseline called ``name``.
+
+    :param name: a ``baseline=`` value
+    :return: its form
+    :raises ValueError: naming the registered baselines, for an unknown name
+    """
+    if name not in BASELINE_REGISTRY:
+        raise ValueError(f"Unknown baseline {name!r}; choose one of {BASELINES}.")
+    return BASELINE_REGISTRY[name]

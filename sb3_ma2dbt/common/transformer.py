@@ -20,7 +20,7 @@ Block types (``TransformerConfig.block``):
 - ``"vanilla"``: multi-head attention at width d_m followed by a GELU MLP d_m → 4·d_m → d_m (tanh-approximate
   GELU: the erf form costs ~4x as much at rollout sizes).
 - ``"delight"``: DeLighT (Mehta et al., "DeLighT: Deep and Light-weight Transformer", ICLR 2021), following the
-  authors' code (sacmehta/delight) where it differs from the paper, as ``shared/specs/algorithm.md`` asks:
+  authors' code (sacmehta/delight) where it differs from the paper:
 
   * DExTra (paper Sec. 3.1, Fig. 2): an input Linear d_m → d_h = d_m/2 with LayerNorm and swish gives X; then N
     group linear layers, each one batched matmul over its groups followed by a per-group LayerNorm and swish. Layers
@@ -235,7 +235,7 @@ class GroupLinear(nn.Module):
         """:param x: (M, g, in_group) grouped features
         :return: (M, g, out_group)
         """
-        return torch.einsum("mgi,gio->mgo", x, self.weight) + self.bias
+        return torch.baddbmm(self.bias.unsqueeze(1), x.transpose(0, 1), self.weight).transpose(0, 1)  # (g, M, ·) → (M, g, ·)
 
 
 @dataclass
@@ -273,21 +273,54 @@ class DExTra(nn.Module):
     def forward(self, x: Tensor) -> Tensor:
         """:param x: (..., d_m)
         :return: (..., d_o)
+
+        The training pass, written for few large kernels (same maths as the layer-by-layer description of the
+        module docstring, equal up to float rounding; ``tests/test_transformer.py`` pins it against a plain
+        per-group loop with ``nn.GroupNorm``):
+
+        - the input-mixer term of every layer 2..N (X times the rows of its weight that see X) and the X term of
+          the output Linear are one matmul of X, whose slices enter each group's ``addmm`` as its bias;
+        - each group of a layer is one ``addmm`` on a strided column slice of the previous output (no copy);
+        - the per-group LayerNorm (``nn.GroupNorm`` of one token) is ``F.layer_norm`` over the group's features
+          with the group's slice of the affine: fused, where ``F.group_norm`` on (M, C) rows is several times
+          slower, its backward most;
+        - the feature shuffle is the ``stack`` of the groups' outputs along a new last axis (feature j of group k
+          lands at j·g + k), and the swish runs once on the contiguous result (it is elementwise, so it commutes
+          with the shuffle).
         """
         lead = x.shape[:-1]
+        d_h, d_o = self.layout.d_hidden, self.layout.d_out
         z = F.silu(self.in_norm(self.in_proj(x.reshape(-1, x.shape[-1]))))  # (M, d_h)
         m = z.shape[0]
+        w_last, w_z = self.out_proj.weight.split([d_o, d_h], dim=1)  # (d_o, d_o), (d_o, d_h)
+        mix_weights = [layer.weight[:, layer.in_group - d_h :].transpose(0, 1).reshape(d_h, -1) for layer in self.layers[1:]]
+        mix_biases = [layer.bias.reshape(-1) for layer in self.layers[1:]]
+        mix = torch.addmm(torch.cat([*mix_biases, self.out_proj.bias]), z, torch.cat([*mix_weights, w_z.t()], dim=1))
+        mix_parts = mix.split([*self.layout.widths[1:], d_o], dim=1)  # (M, w_i) for layers 2..N, then (M, d_o)
         h = z
         last = len(self.layers) - 1
         for i, (layer, norm) in enumerate(zip(self.layers, self.norms, strict=True)):
-            g = layer.n_groups
-            h = h.view(m, g, -1)  # (M, g, w_{i-1}/g)
-            if i > 0:
-                h = torch.cat([h, z.unsqueeze(1).expand(m, g, z.shape[1])], dim=2)  # (M, g, w_{i-1}/g + d_h)
-            h = F.silu(norm(layer(h).reshape(m, -1)))  # (M, w_i), group-major
-            if i < last:
-                h = h.view(m, g, -1).transpose(1, 2).reshape(m, -1)  # feature shuffle: feature j of group k → j·g + k
-        return self.out_proj(torch.cat([h, z], dim=1)).view(*lead, -1)  # (..., d_o)
+            g, width = layer.n_groups, layer.n_groups * layer.out_group
+            inputs = h.chunk(g, dim=1)  # g views (M, w_{i-1}/g)
+            if i == 0:
+                biases: list[Tensor] | tuple[Tensor, ...] = layer.bias.unbind(0)
+                weights = layer.weight.unbind(0)
+            else:
+                biases = mix_parts[i - 1].chunk(g, dim=1)  # (M, out_group): bias + mixer term, per group
+                weights = layer.weight[:, : layer.in_group - d_h].unbind(0)
+            norm_w, norm_b = norm.weight.view(g, -1), norm.bias.view(g, -1)
+            outs = [
+                F.layer_norm(torch.addmm(biases[k], inputs[k], weights[k]), (layer.out_group,), norm_w[k], norm_b[k], norm.eps)
+                for k in range(g)
+            ]  # g tensors (M, out_group): group linear + per-group LayerNorm
+            if g == 1:
+                h = outs[0]
+            elif i < last:
+                h = torch.stack(outs, dim=2).view(m, width)  # feature shuffle: feature j of group k → j·g + k
+            else:
+                h = torch.cat(outs, dim=1)  # group-major, no shuffle before the output Linear
+            h = F.silu(h)  # (M, w_i)
+        return torch.addmm(mix_parts[-1], h, w_last.t()).view(*lead, -1)  # (..., d_o)
 
     def step_weights(self, head_weight: Tensor, head_bias: Tensor) -> _DExTraStepWeights:
         """Fold this unit and a following linear head into the matrices :meth:`step` uses.
@@ -372,6 +405,24 @@ class _MatCrossAttentionCache:
     residual: Tensor  # (B, L_q, d_out): the per-token encoder rows (the residual stream of this sublayer)
 
 
+def _causal_attention(q: Tensor, k: Tensor, v: Tensor) -> Tensor:
+    """softmax(q kᵀ/√hs + causal mask) v: ``F.scaled_dot_product_attention(q, k, v, is_causal=True)`` in three kernels.
+
+    The same attention (equal up to float rounding; ``tests/test_transformer.py`` checks it against SDPA), about
+    1.3x faster forward and backward on CPU at the decoder's sizes (tens of tokens), where SDPA's flash kernel
+    works in blocks larger than the sequence.
+
+    :param q: (B, nh, T, hs)
+    :param k: (B, nh, T, hs)
+    :param v: (B, nh, T, hs)
+    :return: (B, nh, T, hs)
+    """
+    b, nh, t, hs = q.shape
+    mask = q.new_full((t, t), float("-inf")).triu(1)  # 0 on and below the diagonal
+    scores = torch.baddbmm(mask, q.reshape(b * nh, t, hs), k.reshape(b * nh, t, hs).transpose(1, 2), alpha=hs**-0.5)
+    return torch.bmm(scores.softmax(dim=-1), v.reshape(b * nh, t, hs)).view(b, nh, t, hs)  # (B, nh, T, hs)
+
+
 class SelfAttention(nn.Module):
     """Multi-head self-attention, causal (decoder) or bidirectional (encoder)."""
 
@@ -399,7 +450,11 @@ class SelfAttention(nn.Module):
         nh, hs = self.n_head, self.d_attn // self.n_head
         q, k, v = self.c_attn(x).split(self.d_attn, dim=2)
         q, k, v = (u.view(b, t, nh, hs).transpose(1, 2) for u in (q, k, v))  # (B, nh, T, hs)
-        y = F.scaled_dot_product_attention(q, k, v, dropout_p=self.dropout if self.training else 0.0, is_causal=self.causal)
+        dropout = self.dropout if self.training else 0.0
+        if self.causal and dropout == 0.0:
+            y = _causal_attention(q, k, v)
+        else:
+            y = F.scaled_dot_product_attention(q, k, v, dropout_p=dropout, is_causal=self.causal)
         y = y.transpose(1, 2).reshape(b, t, self.d_attn)  # (B, T, d_attn)
         return self.resid_dropout(self.c_proj(y))
 

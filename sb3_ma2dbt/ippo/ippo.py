@@ -12,6 +12,7 @@ from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.vec_env import VecEnv
 
+from sb3_ma2dbt.common.devices import check_device
 from sb3_ma2dbt.common.save_util import check_saved_algorithm, saved_value
 from sb3_ma2dbt.common.supersuit_vec import make_supersuit_vec_env
 from sb3_ma2dbt.ippo.policies import MlpPolicy
@@ -100,6 +101,7 @@ class IPPO(PPO):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ) -> None:
+        check_device(device)
         if env is None and _is_env_spec(policy) and not (isinstance(policy, str) and policy in self.policy_aliases):
             policy, env = "MlpPolicy", policy
         if env is None and _init_setup_model:

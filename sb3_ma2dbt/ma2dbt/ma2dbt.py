@@ -16,16 +16,10 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedul
 from stable_baselines3.common.utils import FloatSchedule, explained_variance, obs_as_tensor, polyak_update
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
-from sb3_ma2dbt.common.baselines import (
-    BASELINES,
-    CRITIC_BASELINES,
-    counterfactual_advantage,
-    optimal_advantage,
-    q_minus_v_advantage,
-    td_lambda_targets,
-)
+from sb3_ma2dbt.common.baselines import CriticOutputs, get_baseline, td_lambda_targets
 from sb3_ma2dbt.common.buffers import TeamRolloutBuffer
 from sb3_ma2dbt.common.critic import TokenQCritic
+from sb3_ma2dbt.common.devices import check_device
 from sb3_ma2dbt.common.policies import TeamTransformerPolicy, team_spaces
 from sb3_ma2dbt.common.team_algorithm import TeamAlgorithm
 from sb3_ma2dbt.ma2dbt.policies import MlpPolicy
@@ -44,7 +38,7 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
     """Multi-Agent Multi-Action DeLighT Baseline Transformer (MA2DBT).
 
     Paper: Gao et al., "A Sequential Decision Algorithm of Reinforcement Learning for Composite Action
-    Space", IEEE Access (``../shared/paper/ma2dbt-paper.md``), section III and Algorithm 1. Each team's
+    Space", IEEE Access, section III and Algorithm 1. Each team's
     joint composite action is one sequence of L = n·d single choices decided autoregressively by an
     encoder–decoder transformer (:class:`~sb3_ma2dbt.common.policies.TeamTransformerPolicy`) and trained
     with PPO's clipped surrogate per token (eq. 14).
@@ -133,6 +127,7 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ) -> None:
+        check_device(device)
         if env is None and isinstance(policy, str) and policy not in self.policy_aliases:
             if policy not in gym.registry:
                 raise ValueError(
@@ -144,8 +139,7 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
             raise ValueError("MA2DBT needs an env: MA2DBT('EscortEnv-v0') or MA2DBT('MlpPolicy', env).")
         if value_loss not in _VALUE_LOSSES:
             raise ValueError(f"Unknown value_loss {value_loss!r}; choose one of {_VALUE_LOSSES}.")
-        if baseline not in BASELINES:
-            raise ValueError(f"Unknown baseline {baseline!r}; choose one of {BASELINES}.")
+        get_baseline(baseline)  # a ValueError naming the registered baselines for an unknown one
         if not 0.0 < critic_tau <= 1.0:
             raise ValueError(f"critic_tau must be in (0, 1], got {critic_tau}.")
         if batch_size < 1 or n_steps < 1 or n_epochs < 1:
@@ -221,7 +215,7 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
     @property
     def uses_critic(self) -> bool:
         """Whether the baseline needs the Q critic."""
-        return self.baseline in CRITIC_BASELINES
+        return get_baseline(self.baseline).needs_critic
 
     def _setup_critic(self) -> None:
         """Build the Q critic, its target and its optimizer (critic baselines only).
@@ -238,7 +232,7 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
             self.state_source, self.state_dim = self._find_state(self.env)
             if self.state_source == "obs" and self.verbose >= 1:
                 print(f"MA2DBT: the env gives no state(); the {self.baseline} critic sees the joint observation.")
-        context = "prefix" if self.baseline == "counterfactual_prefix" else "all"
+        context = get_baseline(self.baseline).context
         policy = self.policy
 
         def make() -> TokenQCritic:
@@ -431,16 +425,13 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         targets = td_lambda_targets(rewards, next_q, th.as_tensor(dones, device=self.device), self.gamma, self.critic_lambda)
         buffer.critic_targets = targets.cpu().numpy().astype(np.float32)
 
-        if self.baseline == "q_minus_v":
-            advantages = q_minus_v_advantage(self.critic.joint_q(states, tokens), values, self.policy.tok_agent)
-        elif self.baseline == "optimal":
-            advantages = optimal_advantage(q, probs, tokens)
-        else:  # counterfactual (all other tokens) or counterfactual_prefix (earlier tokens): the critic's context
-            advantages = counterfactual_advantage(q, probs, tokens)
-        buffer.token_advantages = advantages.reshape(steps, n_envs, -1).cpu().numpy().astype(np.float32)
-        self._q_explained_variance = explained_variance(
-            self.critic.joint_q(states, tokens).cpu().numpy(), targets.reshape(-1).cpu().numpy()
+        q_joint = self.critic.joint_q(states, tokens)  # (T·E,)
+        outputs = CriticOutputs(
+            q=q, q_joint=q_joint, probs=probs, tokens=tokens, values=values, token_agent=self.policy.tok_agent
         )
+        advantages = get_baseline(self.baseline).advantage(outputs)  # type: ignore[misc]  # a critic baseline has one
+        buffer.token_advantages = advantages.reshape(steps, n_envs, -1).cpu().numpy().astype(np.float32)
+        self._q_explained_variance = explained_variance(q_joint.cpu().numpy(), targets.reshape(-1).cpu().numpy())
 
     # ------------------------------------------------------------------ update
     def _value_loss(self, returns: th.Tensor, values_pred: th.Tensor) -> th.Tensor:

@@ -18,6 +18,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_ma2dbt.maddpg.buffers import TeamReplayBuffer, TeamReplayBufferSamples
 from sb3_ma2dbt.maddpg.policies import MADDPGPolicy
+from sb3_ma2dbt.common.devices import check_device
 from sb3_ma2dbt.common.policies import team_spaces
 from sb3_ma2dbt.common.team_algorithm import TeamAlgorithm
 from sb3_ma2dbt.maddpg.policies import MlpPolicy
@@ -106,6 +107,7 @@ class MADDPG(TeamAlgorithm, OffPolicyAlgorithm):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ) -> None:
+        check_device(device)
         if env is None and isinstance(policy, str) and policy not in self.policy_aliases:
             if policy not in gym.registry:
                 raise ValueError(

@@ -19,6 +19,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from sb3_ma2dbt.mappo.buffers import MAPPORolloutBuffer
 from sb3_ma2dbt.mappo.policies import MAPPOPolicy
+from sb3_ma2dbt.common.devices import check_device
 from sb3_ma2dbt.common.policies import team_spaces
 from sb3_ma2dbt.common.team_algorithm import TeamAlgorithm
 from sb3_ma2dbt.mappo.policies import MlpPolicy
@@ -121,6 +122,7 @@ class MAPPO(TeamAlgorithm, OnPolicyAlgorithm):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ) -> None:
+        check_device(device)
         if env is None and isinstance(policy, str) and policy not in self.policy_aliases:
             if policy not in gym.registry:
                 raise ValueError(
