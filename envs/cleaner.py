@@ -2,7 +2,7 @@
 
 A re-implementation, from its rules, of the *cleaner* task of Jiang & Amato ("Multi-agent reinforcement
 learning with directed exploration and selective memory reuse", ACM SAC 2021), one of the comparison
-environments of the MA2DBT paper (section IV.A). The rules are in ``../shared/specs/toy-envs.md``.
+environments of the MA2DBT paper (section IV.A). The rules are in ``docs/toy_envs.md`` ("Cleaner").
 
 ========================  ==========================================================================
 Import                    ``from envs.cleaner import parallel_env``
@@ -43,8 +43,8 @@ Observation (per agent, flattened, all in [0, 1])
 State
     the three planes, then every agent's (row, col) / (``map_size`` - 1), agent by agent.
 
-Reference (``../shared/specs/toy-envs.md``): a uniformly random policy cleans about 26 cells in 200
-steps on the original's seed-0 maze. The figure depends on the layout: on this generator's seed-0
+Reference (``docs/toy_envs.md``, "Reference figures"): a uniformly random policy cleans about 26 cells
+in 200 steps on the original's seed-0 maze. The figure depends on the layout: on this generator's seed-0
 maze it is 26.4 (sd 6.4 per episode); over 40 maze seeds the per-maze means spread as 22.0 +- 2.5.
 A depth-first-search ("recursive backtracker") maze, with its long corridors, gives only about 16.
 

@@ -3,7 +3,7 @@
 A re-implementation, from its rules, of the *fire fighter* task of Jiang & Amato ("Multi-agent
 reinforcement learning with directed exploration and selective memory reuse", ACM SAC 2021; after the
 Dec-POMDP benchmark of Oliehoek et al.), one of the comparison environments of the MA2DBT paper
-(section IV.A). The rules are in ``../shared/specs/toy-envs.md``.
+(section IV.A). The rules are in ``docs/toy_envs.md`` ("Fire Fighter").
 
 ========================  ==========================================================================
 Import                    ``from envs.fire_fighter import parallel_env``
@@ -34,10 +34,10 @@ two houses it can treat: each flag is 1 with probability 1 - exp(-level), drawn 
 every step (and at reset). All randomness comes from a private ``np.random.Generator`` seeded through
 ``reset(seed=)``. The original had no horizon; its test ran 100 steps, the default ``max_cycles``.
 
-Reference (``../shared/specs/toy-envs.md``): over 50 steps a uniformly random policy scores about
+Reference (``docs/toy_envs.md``, "Reference figures"): over 50 steps a uniformly random policy scores about
 -1121 and the best fixed joint action about -2241. Measured here: -1142.5 +- 1.4 (20000 episodes,
 per-episode sd 197) and -2229 +- 4 for the best fixed joint action, (0, 1, 0) (2000 episodes); the
-spec's figures are Monte-Carlo estimates of unstated size.
+reference figures are Monte-Carlo estimates of unstated size.
 
 Arguments
 ---------

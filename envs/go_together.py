@@ -3,7 +3,7 @@
 A re-implementation, from its rules, of the *go together* task of Jiang & Amato ("Multi-agent
 reinforcement learning with directed exploration and selective memory reuse", ACM SAC 2021), one of the
 comparison environments of the MA2DBT paper (section IV.A). The rules are in
-``../shared/specs/toy-envs.md``.
+``docs/toy_envs.md`` ("Go Together").
 
 ========================  ==========================================================================
 Import                    ``from envs.go_together import parallel_env``
@@ -27,8 +27,8 @@ After the move the team receives +10 if both agents are on the goal (which ends 
 earns 10 - 0.5 = 9.5 (the agents share a cell). Each agent is 23 moves from the goal, so the optimum
 is to arrive in 23 steps without a single penalty: return 9.5. The original had no horizon.
 
-Reference (``../shared/specs/toy-envs.md``): a uniformly random policy reaches the goal in 9 of 200
-episodes within 1000 steps. Dynamic programming over the joint positions gives these rules' exact
+Reference (``docs/toy_envs.md``, "Reference figures"): a uniformly random policy reaches the goal in
+9 of 200 episodes within 1000 steps. Dynamic programming over the joint positions gives these rules' exact
 probability: 0.0159 within 1000 steps (3.2 of 200; 9 of 200 would need a horizon of about 2500
 steps). The rules match the original source; ``tests/test_toy_envs.py`` checks the env against the
 exact computation.

@@ -26,7 +26,7 @@ real final observation (the learner bootstraps from it).
 
 SuperSuit is not used here on purpose: its ``MarkovVectorEnv`` (``pettingzoo_env_to_vec_env_v1``) stacks
 agents the same way but resets itself when every agent is done and never sets truncation flags
-(``../shared/specs/sb3-integration.md``, traps 2 and 6; pinned in ``tests/test_supersuit_traps.py``).
+(``docs/sb3_integration.md``, traps 2 and 6; pinned in ``tests/test_supersuit_traps.py``).
 """
 
 from __future__ import annotations

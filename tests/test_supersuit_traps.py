@@ -1,5 +1,5 @@
-"""SuperSuit 3.11.0's PettingZoo → SB3 traps (../shared/specs/sb3-integration.md, traps 1–6): each test shows
-the raw behaviour of the standard recipe and that :func:`make_supersuit_vec_env` fixes it."""
+"""SuperSuit 3.11.0's PettingZoo → SB3 traps (``docs/sb3_integration.md``, "SuperSuit → SB3: the traps", traps 1–6):
+each test shows the raw behaviour of the standard recipe and that :func:`make_supersuit_vec_env` fixes it."""
 
 import numpy as np
 import pytest

@@ -1,6 +1,6 @@
 """The comparison environments: PettingZoo API, seeding, every rule, and the spec's random-policy figures.
 
-Rules and reference figures: ``../shared/specs/toy-envs.md``. Monte-Carlo checks use 4-sigma tolerances
+Rules and reference figures: ``docs/toy_envs.md``. Monte-Carlo checks use 4-sigma tolerances
 computed from the binomial or per-episode standard deviation; figures "pinned" below were measured on
 these implementations with many more episodes (stated next to each) and guard against rule changes.
 """

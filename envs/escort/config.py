@@ -1,10 +1,11 @@
 """Every number of the escort scenario, with its default and where the default comes from.
 
 ``EscortEnv(**kwargs)`` accepts each field below as a keyword argument (or a whole
-``config=EscortConfig(...)``). Sources: *spec* = ``shared/specs/escort-env.md``; *paper* =
-Gao et al. section II; *thesis* = chapter 3 of the first author's thesis; *calibrated* = chosen
-here so that the mission is a real cooperation problem (see the module docstring of
-:mod:`envs.escort.env` for the reasoning and the checks that pin it).
+``config=EscortConfig(...)``). Sources (``docs/escort_env.md``, "Sources"): *spec* = this
+project's design of the env, ``docs/escort_env.md`` (its deliberate corrections of the sources are
+the "spec fixes" listed there); *paper* = Gao et al. section II; *thesis* = chapter 3 of the first
+author's thesis; *calibrated* = chosen here so that the mission is a real cooperation problem (see
+the module docstring of :mod:`envs.escort.env` for the reasoning and the checks that pin it).
 """
 
 from __future__ import annotations

@@ -218,7 +218,7 @@ Produced by `{command}` (issue 6) in {minutes:.0f} minutes of wall time.
 
 {table}
 
-Reference points (`../shared/specs/toy-envs.md`): Go Together's optimum is 9.5 (the goal in 23 steps
+Reference points ([the env page](../toy_envs.md)): Go Together's optimum is 9.5 (the goal in 23 steps
 without a penalty); Fire Fighter's returns are minus the summed fire levels over 100 steps.
 
 ## System

@@ -411,7 +411,7 @@ def main(argv: list[str] | None = None) -> None:
 
 Command: `{command.strip()}` ({total_min:.0f} min on the machine below, which other jobs shared).
 
-Envs (``envs/``, ``../shared/specs/toy-envs.md``): `Cleaner-v0` (2 agents, 200 steps), `FireFighter-v0` (3 fighters,
+Envs (``envs/``, [the env page](../toy_envs.md)): `Cleaner-v0` (2 agents, 200 steps), `FireFighter-v0` (3 fighters,
 4 houses, 100 steps), `GoTogether-v0` (2 agents, 200 steps), `EmptyGoal-v0` (a numpy **stand-in** for GRF's
 `academy_empty_goal`, not GRF; 1 player, 19 actions, 400 steps), each with k primitive steps per decision. A
 return is the summed primitive reward of one episode, so the numbers are comparable across k.

@@ -1,8 +1,8 @@
 """Refusing a zip saved by another algorithm (loading it would silently run the wrong algorithm).
 
 Every algorithm of this package stores ``algorithm_class`` (``"module.ClassName"``) in its zip's data;
-``load`` compares it with the loading class first (``../shared/specs/sb3-integration.md``, "SB3
-extension points").
+``load`` compares it with the loading class first (``docs/sb3_integration.md``, "SB3 extension
+points").
 """
 
 from __future__ import annotations

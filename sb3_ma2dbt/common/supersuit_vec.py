@@ -1,4 +1,4 @@
-"""SuperSuit's PettingZoo → SB3 recipe, with its traps fixed (``../shared/specs/sb3-integration.md``).
+"""SuperSuit's PettingZoo → SB3 recipe, with its traps fixed (``docs/sb3_integration.md``, "SuperSuit → SB3: the traps").
 
 The ecosystem's standard way to train one shared policy for every agent with SB3 is
 ``ss.concat_vec_envs_v1(ss.pettingzoo_env_to_vec_env_v1(par_env), n_copies, base_class="stable_baselines3")``:

@@ -1,4 +1,7 @@
-"""The paper's Table 1 rows as presets of one algorithm (``../shared/specs/algorithm.md``).
+"""The paper's Table 1 rows as presets of one algorithm.
+
+The paper: Gao et al., "A Sequential Decision Algorithm of Reinforcement Learning for Composite Action Space",
+IEEE Access; the algorithm is its section III, the rows are its Table 1 (section IV.B).
 
 =========  ===========  =========================================  ==========
 row        blocks       composite action                           baseline
