@@ -5,6 +5,7 @@ Importing the package registers the environments of :mod:`envs` with gymnasium
 """
 
 import envs  # noqa: F401  (registers the gymnasium ids)
+from sb3_ma2dbt.common.callbacks import TeamEvalCallback
 from sb3_ma2dbt.ippo import IPPO
 from sb3_ma2dbt.ma2dbt import MA2DBT, MA2DT, MA2T, MAT
 from sb3_ma2dbt.maddpg import MADDPG
@@ -13,4 +14,16 @@ from sb3_ma2dbt.team_env import TeamEnv, make_team_env
 
 __version__ = "0.1.0"
 
-__all__ = ["IPPO", "MA2DBT", "MA2DT", "MA2T", "MADDPG", "MAPPO", "MAT", "TeamEnv", "__version__", "make_team_env"]
+__all__ = [
+    "IPPO",
+    "MA2DBT",
+    "MA2DT",
+    "MA2T",
+    "MADDPG",
+    "MAPPO",
+    "MAT",
+    "TeamEnv",
+    "TeamEvalCallback",
+    "__version__",
+    "make_team_env",
+]
