@@ -726,7 +726,7 @@ def make_transformer_sampler(
     :param tune_order: sample the decision order (meaningless for MAT's one token per agent)
     :return: ``sampler(trial, n_actions, n_envs, additional_args) -> hyperparameters``
     """
-    from sb3_ma2dbt.common.baselines import BASELINES
+    from sb3_ma2dbt.ma2dbt.baselines import BASELINES
     from sb3_ma2dbt.common.policies import DECISION_ORDERS
 
     def sample(trial: optuna.Trial, n_actions: int, n_envs: int, additional_args: dict[str, Any]) -> dict[str, Any]:

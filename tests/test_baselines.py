@@ -10,7 +10,7 @@ import torch as th
 from stable_baselines3.common.logger import configure
 
 from sb3_ma2dbt import MA2DBT, MA2DT, MA2T, MAT, TeamEnv
-from sb3_ma2dbt.common.baselines import (
+from sb3_ma2dbt.ma2dbt.baselines import (
     BASELINES,
     counterfactual_advantage,
     optimal_advantage,
@@ -18,7 +18,7 @@ from sb3_ma2dbt.common.baselines import (
     q_minus_v_advantage,
     td_lambda_targets,
 )
-from sb3_ma2dbt.common.critic import TokenQCritic
+from sb3_ma2dbt.ma2dbt.critic import TokenQCritic
 from tests.dummy_envs import DyingEnv
 
 SMALL = {"d_model": 16, "transformer_kwargs": {"delight_n_min": 2, "delight_n_max": 4}}
@@ -298,7 +298,7 @@ def test_unknown_baseline():
 
 
 def test_the_baseline_registry_names_every_form_and_refuses_unknown_ones():
-    from sb3_ma2dbt.common.baselines import BASELINE_REGISTRY, CriticOutputs, get_baseline
+    from sb3_ma2dbt.ma2dbt.baselines import BASELINE_REGISTRY, CriticOutputs, get_baseline
 
     assert list(BASELINE_REGISTRY) == ["gae", "q_minus_v", "counterfactual", "counterfactual_prefix", "optimal"]
     assert not get_baseline("gae").needs_critic and get_baseline("gae").advantage is None

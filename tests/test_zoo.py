@@ -172,7 +172,7 @@ def test_sampler_output_builds_and_converter_round_trips(algo: str) -> None:
 
 
 def test_ma2dbt_sampler_covers_its_own_hyperparameters() -> None:
-    from sb3_ma2dbt.common.baselines import BASELINES
+    from sb3_ma2dbt.ma2dbt.baselines import BASELINES
 
     study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0))
     seen: dict[str, set] = {"baseline": set(), "block": set(), "decision_order": set()}

@@ -1,6 +1,6 @@
 """``python -m sb3_ma2dbt.benchmarks.baseline_choice``: which advantage baseline should MA2DBT default to?
 
-Every baseline of :data:`sb3_ma2dbt.common.baselines.BASELINES` (or those of ``--baselines``) trains MA2DBT with
+Every baseline of :data:`sb3_ma2dbt.ma2dbt.baselines.BASELINES` (or those of ``--baselines``) trains MA2DBT with
 the same settings, ``--seeds`` runs of ``--budget`` decisions each, and is evaluated with stochastic actions on
 seeds separate from training.
 
@@ -27,7 +27,7 @@ import gymnasium as gym
 from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_ma2dbt.benchmarks.toy_learning import evaluate, make_model, random_returns
-from sb3_ma2dbt.common.baselines import BASELINES
+from sb3_ma2dbt.ma2dbt.baselines import BASELINES
 from sb3_ma2dbt.evaluate import ModelActor, evaluate_actor
 from sb3_ma2dbt.info import markdown
 from sb3_ma2dbt.ma2dbt import MA2DBT

@@ -16,9 +16,9 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedul
 from stable_baselines3.common.utils import FloatSchedule, explained_variance, obs_as_tensor, polyak_update
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
-from sb3_ma2dbt.common.baselines import CriticOutputs, get_baseline, td_lambda_targets
+from sb3_ma2dbt.ma2dbt.baselines import CriticOutputs, get_baseline, td_lambda_targets
 from sb3_ma2dbt.common.buffers import TeamRolloutBuffer
-from sb3_ma2dbt.common.critic import TokenQCritic
+from sb3_ma2dbt.ma2dbt.critic import TokenQCritic
 from sb3_ma2dbt.common.devices import check_device
 from sb3_ma2dbt.common.policies import TeamTransformerPolicy, team_spaces
 from sb3_ma2dbt.common.team_algorithm import TeamAlgorithm
