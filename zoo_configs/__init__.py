@@ -1,1 +1,1 @@
-"""RL Zoo hyperparameter files of sb3_ma2dbt's algorithms, one ``<algo>.yml`` each (installed as ``sb3_ma2dbt.zoo_configs``)."""
+"""RL Zoo hyperparameter files of sb3_ma2dbt's algorithms, one ``<algo>.yml`` each (the package ``sb3_ma2dbt.zoo_configs``)."""
