@@ -1,14 +1,14 @@
-"""MA2DBT: construction forms, the two decoding paths, masks, save/load, determinism, logging, bad input."""
+"""MA2DBT: construction forms, the two decoding paths, masks, death masking, bad arguments.
 
-import csv
+Save/load, determinism, logging and bad input, for MA2DBT and its presets: test_save_load.py,
+test_deterministic.py, test_logging.py, test_bad_input.py.
+"""
 
 import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
-from stable_baselines3 import PPO
 from stable_baselines3.common.env_util import make_vec_env
-from stable_baselines3.common.logger import configure
 
 from sb3_ma2dbt import MA2DBT, TeamEnv
 from tests.dummy_envs import DyingEnv
@@ -162,65 +162,6 @@ def test_predict_single_and_batch_and_masks():
     env.step(action)
 
 
-def test_save_load_predict_and_continue(tmp_path):
-    model = _model(block="delight")
-    model.learn(32)
-    path = tmp_path / "m.zip"
-    model.save(path)
-    loaded = MA2DBT.load(path, env=gym.make("CoordinationGame-v0"), device="cpu")
-    for (name, p), (_, q) in zip(model.policy.state_dict().items(), loaded.policy.state_dict().items()):
-        assert th.equal(p, q), name
-    assert loaded.policy.block == "delight" and loaded.policy.d_model == 16
-    obs = np.stack([model.observation_space.sample() for _ in range(8)])
-    np.testing.assert_array_equal(model.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0])
-    loaded.learn(32, reset_num_timesteps=False)
-    assert loaded.num_timesteps == 64
-
-
-def test_loading_another_algorithms_zip_is_refused(tmp_path):
-    ppo = PPO("MlpPolicy", "CartPole-v1", n_steps=16, batch_size=16)
-    ppo.save(tmp_path / "ppo")
-    with pytest.raises(ValueError, match="not by sb3_ma2dbt"):
-        MA2DBT.load(tmp_path / "ppo")
-
-    class Other(MA2DBT):
-        pass
-
-    _model().save(tmp_path / "ma2dbt.zip")
-    with pytest.raises(ValueError, match=r"saved by sb3_ma2dbt\.ma2dbt\.ma2dbt\.MA2DBT"):
-        Other.load(tmp_path / "ma2dbt.zip")
-
-
-def test_same_seed_same_weights():
-    def train(seed):
-        model = _model(seed=seed, block="delight")
-        model.learn(48)
-        return [p.detach().clone() for p in model.policy.parameters()]
-
-    a, b, c = train(3), train(3), train(4)
-    assert all(th.equal(x, y) for x, y in zip(a, b))
-    assert not all(th.equal(x, y) for x, y in zip(a, c))
-
-
-def test_logging_keys_and_progress_bar(tmp_path):
-    model = _model()
-    model.set_logger(configure(str(tmp_path), ["csv"]))
-    model.learn(48, progress_bar=True)
-    with open(tmp_path / "progress.csv") as f:
-        header = next(csv.reader(f))
-    for key in (
-        "train/policy_gradient_loss",
-        "train/value_loss",
-        "train/entropy_loss",
-        "train/approx_kl",
-        "train/clip_fraction",
-        "train/explained_variance",
-        "rollout/ep_rew_mean",
-        "time/fps",
-    ):
-        assert key in header
-
-
 def test_vec_env_and_death_masking_trains():
     env = make_vec_env(lambda: TeamEnv(DyingEnv(n_agents=3, horizon=2)), n_envs=3, seed=1)
     model = MA2DBT("MlpPolicy", env, policy_kwargs=SMALL, seed=0, n_steps=8, batch_size=12, n_epochs=2)
@@ -228,35 +169,11 @@ def test_vec_env_and_death_masking_trains():
     assert model.num_timesteps == 48
 
 
-def test_bad_input():
-    with pytest.raises(TypeError, match="team view"):
-        MA2DBT("MlpPolicy", "CartPole-v1")
-    with pytest.raises(TypeError, match="Box action space"):
-        MA2DBT("MlpPolicy", "Pendulum-v1")
-
-    class UnequalTeam(gym.Env):
-        observation_space = gym.spaces.Box(-1, 1, (2, 3))
-        action_space = gym.spaces.MultiDiscrete([3, 2, 3, 3])
-
-    with pytest.raises(ValueError, match="unequal sub-action spaces"):
-        MA2DBT("MlpPolicy", UnequalTeam())
-
-    class OddTeam(UnequalTeam):
-        action_space = gym.spaces.MultiDiscrete([3, 2, 3])
-
-    with pytest.raises(ValueError, match="equal agent blocks"):
-        MA2DBT("MlpPolicy", OddTeam())
-    with pytest.raises(ValueError, match="neither a policy"):
-        MA2DBT("NoSuchEnv-v9")
+def test_bad_arguments():
+    """MA2DBT's own arguments (the cross-cutting bad input is in test_bad_input.py)."""
     with pytest.raises(ValueError, match="decision_order"):
         _model(decision_order="random")
     with pytest.raises(ValueError, match="block"):
         _model(block="lstm")
     with pytest.raises(ValueError, match="value_loss"):
         MA2DBT("CoordinationGame-v0", value_loss="l1")
-    model = _model()
-    obs = np.full(model.observation_space.shape, np.nan, dtype=np.float32)
-    with pytest.raises(ValueError, match="NaN"):
-        model.predict(obs)
-    with pytest.raises(ValueError, match="does not fit"):
-        model.predict(np.zeros((3, 3), dtype=np.float32))

@@ -1,8 +1,11 @@
-"""MADDPG: Gumbel-softmax actors, centralised critics, target updates, masks, save/load, determinism, logging,
-bad input, and learning on the coordination game."""
+"""MADDPG: Gumbel-softmax actors, centralised critics, target updates, masks, bad arguments, and learning on the
+coordination game.
+
+Save/load (with the target networks and the optimizers' moments), determinism, logging and bad input:
+test_save_load.py, test_deterministic.py, test_logging.py, test_bad_input.py.
+"""
 
 import copy
-import csv
 
 import gymnasium as gym
 import numpy as np
@@ -10,15 +13,12 @@ import pytest
 import torch as th
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.evaluation import evaluate_policy
-from stable_baselines3.common.logger import configure
 
 from sb3_ma2dbt import TeamEnv
 from sb3_ma2dbt.maddpg.policies import straight_through_gumbel
 from sb3_ma2dbt.maddpg import MADDPG
-from sb3_ma2dbt.mappo import MAPPO
 from tests.dummy_envs import DyingEnv
 
-th.set_num_threads(1)
 FAST = {"learning_starts": 16, "batch_size": 16, "train_freq": 4, "buffer_size": 1000}
 
 
@@ -99,59 +99,10 @@ def test_masks_in_exploration_and_learned_actions():
     assert np.all(actions[..., 0][~dead] != 0)  # DyingEnv masks option 0 of sub-action 0 of live agents
 
 
-def test_save_load_predict_and_continue(tmp_path):
-    model = _model()
-    model.learn(64)
-    model.save(tmp_path / "m.zip")
-    loaded = MADDPG.load(tmp_path / "m.zip", env=gym.make("CoordinationGame-v0"), device="cpu")
-    for (name, p), (_, q) in zip(model.policy.state_dict().items(), loaded.policy.state_dict().items()):
-        assert th.equal(p, q), name
-    assert any(k.startswith("actors_target") for k in loaded.policy.state_dict())
-    assert loaded.policy.critic_optimizer.state_dict()["state"]  # the optimizers' moments were saved
-    obs = np.stack([model.observation_space.sample() for _ in range(8)])
-    np.testing.assert_array_equal(model.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0])
-    loaded.learn(32, reset_num_timesteps=False)
-    assert loaded.num_timesteps == 96
-
-
-def test_loading_another_algorithms_zip_is_refused(tmp_path):
-    MAPPO("CoordinationGame-v0", n_steps=16, batch_size=16).save(tmp_path / "mappo.zip")
-    with pytest.raises(ValueError, match=r"saved by sb3_ma2dbt\.mappo\.mappo\.MAPPO"):
-        MADDPG.load(tmp_path / "mappo.zip")
-
-
-def test_same_seed_same_weights():
-    def train(seed):
-        model = _model(seed=seed)
-        model.learn(64)
-        return [p.detach().clone() for p in model.policy.state_dict().values()]
-
-    a, b, c = train(3), train(3), train(4)
-    assert all(th.equal(x, y) for x, y in zip(a, b))
-    assert not all(th.equal(x, y) for x, y in zip(a, c))
-
-
-def test_logging_keys(tmp_path):
-    model = _model()
-    model.set_logger(configure(str(tmp_path), ["csv"]))
-    model.learn(96, log_interval=1)
-    with open(tmp_path / "progress.csv") as f:
-        header = next(csv.reader(f))
-    for key in ("train/actor_loss", "train/critic_loss", "train/n_updates", "rollout/ep_rew_mean", "time/fps"):
-        assert key in header
-
-
-def test_bad_input():
-    with pytest.raises(TypeError, match="MADDPG needs a team view"):
-        MADDPG("MlpPolicy", "CartPole-v1")
-    with pytest.raises(TypeError, match="Box action space"):
-        MADDPG("MlpPolicy", "Pendulum-v1")
-    with pytest.raises(ValueError, match="neither a policy"):
-        MADDPG("NoSuchEnv-v9")
+def test_bad_arguments():
+    """MADDPG's own arguments (the cross-cutting bad input is in test_bad_input.py)."""
     with pytest.raises(ValueError, match="gumbel_tau"):
         _model(policy_kwargs={"gumbel_tau": 0.0})
-    with pytest.raises(ValueError, match="does not fit"):
-        _model().predict(np.zeros((3, 3), dtype=np.float32))
 
 
 def test_learns_the_coordination_game():

@@ -1,7 +1,9 @@
-"""MAPPO: construction forms, the critic's input and death masking, value normalisation, masks, save/load,
-determinism, logging, bad input, and learning on the coordination game."""
+"""MAPPO: construction forms, the critic's input and death masking, value normalisation, masks, bad arguments,
+and learning on the coordination game.
 
-import csv
+Save/load (with the value normaliser's statistics), determinism, logging (with ``train/value_norm_mean``) and
+bad input: test_save_load.py, test_deterministic.py, test_logging.py, test_bad_input.py.
+"""
 
 import gymnasium as gym
 import numpy as np
@@ -9,14 +11,12 @@ import pytest
 import torch as th
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.evaluation import evaluate_policy
-from stable_baselines3.common.logger import configure
 
-from sb3_ma2dbt import MA2DBT, TeamEnv
+from sb3_ma2dbt import TeamEnv
 from sb3_ma2dbt.common.value_norm import ValueNorm
 from sb3_ma2dbt.mappo import MAPPO
 from tests.dummy_envs import DyingEnv
 
-th.set_num_threads(1)
 FAST = {"n_steps": 16, "batch_size": 16, "n_epochs": 2}
 
 #: Mean return of the uniformly random policy on CoordinationGame-v0 (2 agents × 2 sub-actions, 8 steps):
@@ -96,72 +96,10 @@ def test_predict_honours_masks():
         assert np.all(actions == [2, 0, 1, 0])
 
 
-def test_save_load_predict_value_norm_and_continue(tmp_path):
-    model = _model()
-    model.learn(48)
-    assert float(model.policy.value_norm.count) > 1  # the statistics moved
-    model.save(tmp_path / "m.zip")
-    loaded = MAPPO.load(tmp_path / "m.zip", env=gym.make("CoordinationGame-v0"), device="cpu")
-    for (name, p), (_, q) in zip(model.policy.state_dict().items(), loaded.policy.state_dict().items()):
-        assert th.equal(p, q), name
-    assert float(loaded.policy.value_norm.running_mean) == float(model.policy.value_norm.running_mean) != 0.0
-    obs = np.stack([model.observation_space.sample() for _ in range(8)])
-    np.testing.assert_array_equal(model.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0])
-    loaded.learn(32, reset_num_timesteps=False)
-    assert loaded.num_timesteps == 80
-
-
-def test_loading_another_algorithms_zip_is_refused(tmp_path):
-    MA2DBT("CoordinationGame-v0", n_steps=16, batch_size=16).save(tmp_path / "ma2dbt.zip")
-    with pytest.raises(ValueError, match=r"saved by sb3_ma2dbt\.ma2dbt\.ma2dbt\.MA2DBT"):
-        MAPPO.load(tmp_path / "ma2dbt.zip")
-
-
-def test_same_seed_same_weights():
-    def train(seed):
-        model = _model(seed=seed)
-        model.learn(48)
-        return [p.detach().clone() for p in model.policy.state_dict().values()]
-
-    a, b, c = train(3), train(3), train(4)
-    assert all(th.equal(x, y) for x, y in zip(a, b))
-    assert not all(th.equal(x, y) for x, y in zip(a, c))
-
-
-def test_logging_keys(tmp_path):
-    model = _model()
-    model.set_logger(configure(str(tmp_path), ["csv"]))
-    model.learn(48)
-    with open(tmp_path / "progress.csv") as f:
-        header = next(csv.reader(f))
-    for key in (
-        "train/policy_gradient_loss",
-        "train/value_loss",
-        "train/entropy_loss",
-        "train/approx_kl",
-        "train/clip_fraction",
-        "train/explained_variance",
-        "train/value_norm_mean",
-        "rollout/ep_rew_mean",
-        "time/fps",
-    ):
-        assert key in header
-
-
-def test_bad_input():
-    with pytest.raises(TypeError, match="MAPPO needs a team view"):
-        MAPPO("MlpPolicy", "CartPole-v1")
-    with pytest.raises(TypeError, match="Box action space"):
-        MAPPO("MlpPolicy", "Pendulum-v1")
-    with pytest.raises(ValueError, match="neither a policy"):
-        MAPPO("NoSuchEnv-v9")
+def test_bad_arguments():
+    """MAPPO's own arguments (the cross-cutting bad input is in test_bad_input.py)."""
     with pytest.raises(ValueError, match="value_loss"):
         MAPPO("CoordinationGame-v0", value_loss="l1")
-    model = _model()
-    with pytest.raises(ValueError, match="does not fit"):
-        model.predict(np.zeros((3, 3), dtype=np.float32))
-    with pytest.raises(ValueError, match="NaN"):
-        model.predict(np.full((2, 5), np.nan, dtype=np.float32))
 
 
 def test_learns_the_coordination_game():

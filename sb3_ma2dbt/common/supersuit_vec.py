@@ -162,6 +162,14 @@ class SuperSuitParallelEnv(ParallelEnv):
         self.env.close()
 
 
+def _check_finite(obs: Any) -> None:
+    """Refuse NaN or infinite observations with the slots that hold them (as the team view does)."""
+    array = np.asarray(obs)
+    if array.dtype.kind == "f" and not np.all(np.isfinite(array)):
+        bad = np.flatnonzero(~np.isfinite(array.reshape(len(array), -1)).all(axis=1)).tolist()
+        raise ValueError(f"The env returned NaN or infinite observations in slots {bad} (slot = copy · n_agents + agent).")
+
+
 class SuperSuitVecEnv(VecEnvWrapper):
     """The SB3 face of SuperSuit's ``concat_vec_envs_v1``: seeding, truncation flags, attributes (traps 1–3).
 
@@ -203,6 +211,7 @@ class SuperSuitVecEnv(VecEnvWrapper):
             obs, infos = self.inner.reset(seed=self._pending_seed, options={COPY_RANK_KEY: rank})
             self._pending_seed = None
         self.reset_infos = list(infos)
+        _check_finite(obs)
         return obs
 
     def step_async(self, actions: np.ndarray) -> None:
@@ -218,6 +227,7 @@ class SuperSuitVecEnv(VecEnvWrapper):
         :return: observations, rewards, dones, infos
         """
         obs, rewards, terms, truncs, infos = self.inner.step_wait()
+        _check_finite(obs)
         terms, truncs = np.asarray(terms, dtype=bool), np.asarray(truncs, dtype=bool)
         dones = terms | truncs
         infos = list(infos)

@@ -192,6 +192,8 @@ class IPPO(PPO):
         :param deterministic: most likely actions instead of sampling
         :return: the actions and None
         """
+        if isinstance(observation, np.ndarray) and observation.dtype.kind == "f" and not np.all(np.isfinite(observation)):
+            raise ValueError("predict got NaN or infinite observations.")
         shape = self.observation_space.shape
         if isinstance(observation, np.ndarray) and shape is not None and observation.ndim == len(shape) + 2:
             if observation.shape[2:] == shape:

@@ -136,7 +136,8 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
                 )
             policy, env = "MlpPolicy", policy
         if env is None and _init_setup_model:
-            raise ValueError("MA2DBT needs an env: MA2DBT('EscortEnv-v0') or MA2DBT('MlpPolicy', env).")
+            name = type(self).__name__
+            raise ValueError(f"{name} needs an env: {name}('EscortEnv-v0') or {name}('MlpPolicy', env).")
         if value_loss not in _VALUE_LOSSES:
             raise ValueError(f"Unknown value_loss {value_loss!r}; choose one of {_VALUE_LOSSES}.")
         get_baseline(baseline)  # a ValueError naming the registered baselines for an unknown one
@@ -166,7 +167,7 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         )
         if self.env is not None:
             # A clear error naming the problem (not SB3's generic space assertion).
-            team_spaces(self.observation_space, self.action_space)
+            team_spaces(self.observation_space, self.action_space, algorithm=type(self).__name__)
         self.batch_size = batch_size
         self.n_epochs = n_epochs
         self.clip_range = clip_range
