@@ -1,6 +1,7 @@
 """The compiled decision path: same distribution as the torch path, masks, weight refresh, determinism, fallbacks."""
 
 import copy
+import ctypes
 import pickle
 import re
 
@@ -13,6 +14,7 @@ from torch import nn
 
 from sb3_ma2dbt.common import fast_decode
 from sb3_ma2dbt.common.fast_decode import FastDecision, load_library
+from sb3_ma2dbt.common.native import build
 from sb3_ma2dbt.common.policies import TeamTransformerPolicy
 
 pytestmark = pytest.mark.skipif(load_library() is None, reason="no C compiler: the compiled path is unavailable")
@@ -301,3 +303,110 @@ def test_constructor_parameter_and_copies():
         got = clone.sample(obs, deterministic=True, fast=True)
         assert th.equal(got[0], expected[0])
         th.testing.assert_close(got[2], expected[2], atol=1e-6, rtol=0)
+
+
+def _dead_agent_inputs(policy, batch, seed=0):
+    """Observations and random masks where agent 1 of every other team is dead: zero observation, and only option 0
+    of each of its sub-actions (the team view's convention)."""
+    obs, masks = _obs(policy, batch, seed), _masks(policy, batch, seed)
+    width = int(sum(policy.nvec_agent))
+    alive_row = th.zeros(width, dtype=th.bool)
+    alive_row[np.concatenate([[0], np.cumsum(policy.nvec_agent)[:-1]])] = True
+    obs[::2, 1] = 0.0
+    masks[::2, width : 2 * width] = alive_row
+    return obs, masks
+
+
+BATCHED_VARIANTS = [VARIANTS[0], VARIANTS[1], VARIANTS[2], VARIANTS[3], VARIANTS[5]]
+
+
+@pytest.mark.parametrize("batch", [1, 3, 16])
+@pytest.mark.parametrize(
+    "variant", BATCHED_VARIANTS, ids=lambda v: "-".join(f"{k}={v[k]}" for k in v if k != "transformer_kwargs")
+)
+def test_batched_decisions_equal_one_team_at_a_time(variant, batch):
+    """Teams decoded together (the default block, blocks of 2 and 5: full 4-row tiles and leftover rows) give the bits
+    of one team at a time, with and without masks and dead agents, sampled and deterministic."""
+    policy = _policy(**variant)
+    _sharpen(policy, 50.0)
+    obs, dead_masks = _dead_agent_inputs(policy, batch, seed=batch)
+    for masks in (None, _masks(policy, batch, seed=batch + 1), dead_masks):
+        for deterministic in (False, True):
+            outs = []
+            for team_block in (None, 1, 2, 5):
+                th.manual_seed(3)
+                outs.append(policy._fast_decision(policy, obs, deterministic, masks, team_block=team_block))
+            for other in outs[1:]:
+                for a, b in zip(outs[0], other, strict=True):
+                    assert th.equal(a, b)
+        # each team decided on its own (deterministic: no noise to share) is its row of the batch
+        together = policy._fast_decision(policy, obs, True, masks)
+        for i in range(batch):
+            alone = policy._fast_decision(policy, obs[i : i + 1], True, None if masks is None else masks[i : i + 1])
+            for a, b in zip(together, alone, strict=True):
+                assert th.equal(a[i : i + 1], b)
+
+
+@pytest.mark.parametrize("batch", [1, 3, 16])
+@pytest.mark.parametrize(
+    "variant", BATCHED_VARIANTS, ids=lambda v: "-".join(f"{k}={v[k]}" for k in v if k != "transformer_kwargs")
+)
+def test_batched_decisions_match_the_torch_path(variant, batch):
+    """Against an independent computation: the torch path's teacher-forced scores and its deterministic decoding."""
+    policy = _policy(**variant)
+    _sharpen(policy, 50.0)
+    obs, masks = _dead_agent_inputs(policy, batch, seed=batch)
+    th.manual_seed(4)
+    actions, values, log_prob = policy.sample(obs, action_masks=masks, fast=True)
+    assert _valid(policy, actions, masks)
+    with th.no_grad():
+        values_tf, log_prob_tf, _ = policy.evaluate_actions(obs, actions, masks)
+    th.testing.assert_close(log_prob, log_prob_tf, atol=1e-5, rtol=0)
+    th.testing.assert_close(values, values_tf, atol=1e-5, rtol=0)
+    det_fast = policy.sample(obs, deterministic=True, action_masks=masks, fast=True)
+    det_torch = policy.sample(obs, deterministic=True, action_masks=masks, fast=False)
+    assert th.equal(det_fast[0], det_torch[0])
+    th.testing.assert_close(det_fast[2], det_torch[2], atol=1e-5, rtol=0)
+    # a dead agent takes option 0 of every sub-action, with probability 1
+    n_sub = len(policy.nvec_agent)
+    assert (actions.view(batch, policy.n_agents, n_sub)[::2, 1] == 0).all()
+    assert (log_prob[::2][:, policy.tok_agent == 1] == 0).all()
+
+
+def test_rectangles_cover_the_nonzero_blocks():
+    block = th.block_diag(th.randn(3, 4), th.randn(2, 5))[th.tensor([0, 3, 1, 4, 2])]  # rows shuffled
+    rects = np.array(fast_decode._rectangles(block)).reshape(-1, 4)
+    covered = np.zeros(block.shape, dtype=int)
+    for r0, r1, c0, c1 in rects:
+        covered[r0:r1, c0:c1] += 1
+    assert covered.max() == 1 and ((block != 0).numpy() <= covered).all() and covered.sum() == (block != 0).sum()
+    for c in range(block.shape[1]):  # a column's rectangles in increasing row order: the order its sum is taken in
+        starts = [r0 for r0, _, c0, c1 in rects if c0 <= c < c1]
+        assert starts == sorted(starts)
+    scattered = th.randn(40, 40) * (th.rand(40, 40) > 0.5)
+    assert fast_decode._rectangles(scattered) == [0, 40, 0, 40]  # beyond the limit: one dense rectangle
+
+
+def test_kernel_compiles_without_warnings(tmp_path):
+    """The kernel builds with ``-Wall -Wextra -Werror``."""
+    build(fast_decode._C_SOURCE, "ma2dbt_decide_warnings", tmp_path, [*fast_decode._FLAGS, "-Wextra", "-Werror"])
+
+
+def test_plain_c_build_gives_the_same_bits(tmp_path, monkeypatch):
+    """Compilers without generic vectors get plain loops of the same arithmetic (``-DMA2DBT_PLAIN_C``): same bits."""
+    flags = [*fast_decode._FLAGS, "-DMA2DBT_PLAIN_C", "-Wextra", "-Werror"]
+    plain = ctypes.CDLL(str(build(fast_decode._C_SOURCE, "ma2dbt_decide_plain", tmp_path, flags)))
+    plain.ma2dbt_decide.restype = ctypes.c_int
+    plain.ma2dbt_decide.argtypes = load_library().ma2dbt_decide.argtypes
+    for variant in (VARIANTS[0], VARIANTS[3]):
+        policy = _policy(**variant)
+        _sharpen(policy, 50.0)
+        obs, masks = _dead_agent_inputs(policy, 9)
+        th.manual_seed(0)
+        expected = policy._fast_decision(policy, obs, False, masks)
+        with monkeypatch.context() as patch:
+            patch.setattr(fast_decode, "load_library", lambda: plain)
+            th.manual_seed(0)
+            got = FastDecision()(policy, obs, False, masks)
+        for a, b in zip(expected, got, strict=True):
+            assert th.equal(a, b)

@@ -7,8 +7,11 @@ per agent over the 3780-way product); columns: the compiled path (``sb3_ma2dbt.c
 default: the whole decision in one C call, key/value-cached), the torch path with the key/value cache
 (``sample(fast=False)``), and the torch path re-running the decoder over the whole prefix for every token
 (``use_cache=False``, the reference MAT's way). Median of the repeats, with min and max. A second table
-shows how the cached DeLighT decision grows with the number of agents.
-Goal (issue 2): ≤ 3 ms per joint decision at batch 1 with the cache; the cache ≥ 4× faster than re-decoding.
+shows the batched compiled decision (all teams of the batch advance together, matrix–matrix products) next to
+the same kernel deciding one team at a time (``team_block=1``, matrix–vector products) at batch 1, 4, 16, 64;
+a third how the cached DeLighT decision grows with the number of agents.
+Goals: (issue 2) ≤ 3 ms per joint decision at batch 1 with the cache; the cache ≥ 4× faster than re-decoding;
+(issue 13) DeLighT, batch 16 ≤ 5 ms and batch 1 ≤ 2 ms on the compiled path.
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ from sb3_ma2dbt.info import markdown
 
 NVEC = [5, 3, 3, 7, 4, 3]
 OBS_DIM = 64
+BATCHES = (1, 4, 16, 64)
 
 
 def build_policy(
@@ -54,7 +58,13 @@ def build_policy(
 
 
 def time_decision(
-    policy: TeamTransformerPolicy, batch: int, use_cache: bool, repeats: int, calls: int, fast: bool = False
+    policy: TeamTransformerPolicy,
+    batch: int,
+    use_cache: bool,
+    repeats: int,
+    calls: int,
+    fast: bool = False,
+    team_block: int | None = None,
 ) -> tuple[float, float, float]:
     """Seconds per ``predict`` call: median, min and max over ``repeats`` timings of ``calls`` calls each.
 
@@ -64,6 +74,7 @@ def time_decision(
     :param repeats: timed repeats
     :param calls: calls per repeat
     :param fast: the compiled path instead of the torch path (``use_cache=False``: its re-decoding mode)
+    :param team_block: the compiled path's teams decoded together (None: its default; 1: one team at a time)
     :return: (median, min, max) seconds per call
     """
     rng = np.random.default_rng(0)
@@ -71,8 +82,8 @@ def time_decision(
 
     def call() -> None:
         with th.no_grad():
-            if fast and not use_cache:
-                policy._fast_decision(policy, th.as_tensor(obs), False, None, redecode=True)[0].numpy()
+            if fast and (not use_cache or team_block is not None):
+                policy._fast_decision(policy, th.as_tensor(obs), False, None, not use_cache, team_block)[0].numpy()
             else:
                 policy.sample(th.as_tensor(obs), use_cache=use_cache, fast=fast)[0].numpy()
 
@@ -127,6 +138,14 @@ def main(argv: list[str] | None = None) -> None:
             cached = time_decision(policy, batch, True, args.repeats, args.calls)
             uncached = time_decision(policy, batch, False, args.repeats, max(1, args.calls // 3))
             rows.append((name, policy.n_tokens, batch, fast, fast_uncached, cached, uncached))
+    batched = []
+    for name, block, split in actors:
+        policy = build_policy(6, block, split)
+        for batch in BATCHES:
+            calls = max(2, args.calls * 10 // batch)
+            together = time_decision(policy, batch, True, args.repeats, calls, fast=True)
+            alone = time_decision(policy, batch, True, args.repeats, calls, fast=True, team_block=1)
+            batched.append((name, batch, together, alone))
     scale = []
     for n_agents in (2, 4, 6, 8, 12):
         policy = build_policy(n_agents, "delight", True)
@@ -148,6 +167,16 @@ def main(argv: list[str] | None = None) -> None:
             f"| {fast_uncached[0] / fast[0]:.1f}× | {uncached[0] / cached[0]:.1f}× | {cached[0] / fast[0]:.1f}× "
             f"| {uncached[0] / fast[0]:.1f}× |"
         )
+    batch_lines = [
+        "| actor | batch | compiled, batched ms | per team ms | compiled, one team at a time ms | per team ms "
+        "| batched speed-up |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for name, batch, together, alone in batched:
+        batch_lines.append(
+            f"| {name} | {batch} | {ms(together)} | {together[0] * 1e3 / batch:.3f} | {ms(alone)} "
+            f"| {alone[0] * 1e3 / batch:.3f} | {alone[0] / together[0]:.2f}× |"
+        )
     scale_lines = [
         "| agents | tokens | compiled ms, batch 1 | compiled ms per token | torch cached ms, batch 1 | torch ms per token |",
         "|---|---|---|---|---|---|",
@@ -156,8 +185,10 @@ def main(argv: list[str] | None = None) -> None:
         scale_lines.append(
             f"| {n_agents} | {tokens} | {ms(fast)} | {fast[0] * 1e3 / tokens:.3f} | {ms(t)} | {t[0] * 1e3 / tokens:.3f} |"
         )
-    table, scale_table = "\n".join(lines), "\n".join(scale_lines)
+    table, batch_table, scale_table = "\n".join(lines), "\n".join(batch_lines), "\n".join(scale_lines)
     print(table)
+    print()
+    print(batch_table)
     print()
     print(scale_table)
 
@@ -173,8 +204,15 @@ def main(argv: list[str] | None = None) -> None:
         "than torch re-decoding: in eager PyTorch the per-op overhead, not the prefix arithmetic the cache saves, "
         "dominates. The paper reports 87 ms per decision for MA2DBT."
     )
+    delight = {batch: together[0] * 1e3 for name, batch, together, _ in batched if name == actors[0][0]}
+    batch_verdict = (
+        f"DeLighT, compiled, batched: batch 16 {delight[16]:.2f} ms (goal ≤ 5 ms: "
+        f"{'met' if delight[16] <= 5 else f'missed by {delight[16] - 5:.2f} ms'}), batch 1 {delight[1]:.2f} ms "
+        f"(goal ≤ 2 ms: {'met' if delight[1] <= 2 else f'missed by {delight[1] - 2:.2f} ms'})."
+    )
     print()
     print(verdict)
+    print(batch_verdict)
     page = f"""# Decision time per joint decision
 
 Command: `python -m sb3_ma2dbt.benchmarks.decision_time --repeats {args.repeats} --calls {args.calls}`
@@ -194,6 +232,22 @@ Load average (1, 5, 15 min) at the start of the run: {load_start}; at the end: {
 {table}
 
 {verdict}
+
+## Batched decisions
+
+A batch of teams on the compiled path, sampling. Batched = `policy.sample(obs)`, the default: all teams of the batch
+advance together token by token (blocks of up to 32 teams; every linear layer one matrix–matrix product); one team
+at a time = the same kernel through `policy._fast_decision(..., team_block=1)` (matrix–vector products, the results
+bit-identical; it skips `sample`'s few checks, so the speed-up is if anything understated). Median of
+{args.repeats} repeats of max(2, {args.calls * 10} / batch) calls (min–max).
+
+{batch_table}
+
+{batch_verdict}
+
+Earlier run, for reference (not comparable as a ratio: another day, load 6.4–7.2 on the same 2-CPU machine type,
+2026-12-13): the kernel before batching, which decided one team at a time with matrix–vector products, took 1.64 ms
+at batch 1 and 22.53 ms at batch 16 (DeLighT, split, same command).
 
 ## How it grows with the team
 
