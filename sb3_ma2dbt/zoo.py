@@ -727,7 +727,7 @@ def make_transformer_sampler(
     :return: ``sampler(trial, n_actions, n_envs, additional_args) -> hyperparameters``
     """
     from sb3_ma2dbt.ma2dbt.baselines import BASELINES
-    from sb3_ma2dbt.common.policies import DECISION_ORDERS
+    from sb3_ma2dbt.ma2dbt.policies import DECISION_ORDERS
 
     def sample(trial: optuna.Trial, n_actions: int, n_envs: int, additional_args: dict[str, Any]) -> dict[str, Any]:
         params = _sample_team_ppo(trial, n_envs)

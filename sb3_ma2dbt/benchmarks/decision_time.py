@@ -28,7 +28,7 @@ from gymnasium import spaces
 from stable_baselines3.common.utils import FloatSchedule
 
 from sb3_ma2dbt.common.fast_decode import load_library
-from sb3_ma2dbt.common.policies import TeamTransformerPolicy
+from sb3_ma2dbt.ma2dbt.policies import TeamTransformerPolicy
 from sb3_ma2dbt.info import markdown
 
 NVEC = [5, 3, 3, 7, 4, 3]

@@ -77,7 +77,7 @@ from sb3_ma2dbt.common.native import compiler as _compiler  # noqa: F401 - kept 
 from sb3_ma2dbt.common.transformer import Block
 
 if TYPE_CHECKING:
-    from sb3_ma2dbt.common.policies import TeamTransformerPolicy
+    from sb3_ma2dbt.ma2dbt.policies import TeamTransformerPolicy
 
 __all__ = ["FastDecision", "load_library"]
 
@@ -790,7 +790,7 @@ def _install_hooks() -> None:
 
 
 class FastDecision:
-    """The compiled joint decision of one :class:`~sb3_ma2dbt.common.policies.TeamTransformerPolicy`.
+    """The compiled joint decision of one :class:`~sb3_ma2dbt.ma2dbt.policies.TeamTransformerPolicy`.
 
     Holds only numpy arrays and the policy's parameter list (no library handle), so the policy stays picklable and
     deep-copyable; the policy is passed to every call. See the module docstring for when the snapshot is refreshed.

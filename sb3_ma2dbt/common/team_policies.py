@@ -1,14 +1,84 @@
-"""What the MLP team policies (MAPPO's, MADDPG's) share: an MLP builder and a base policy over the team view."""
+"""What the team policies share: the team-view checks and masked predict (all); an MLP and a base policy (MAPPO, MADDPG)."""
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
+import torch as th
+from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
 from torch import nn
 
-from sb3_ma2dbt.common.policies import predict_team
+__all__ = ["TeamBasePolicy", "mlp", "predict_team", "team_spaces"]
 
-__all__ = ["TeamBasePolicy", "mlp"]
+
+def predict_team(
+    policy: Any, observation: np.ndarray, deterministic: bool, action_masks: np.ndarray | None, shape: tuple[int, ...]
+) -> tuple[np.ndarray, None]:
+    """SB3's ``predict`` for a team policy: one team observation or a batch, with optional action masks.
+
+    :param policy: an SB3 policy whose ``_predict(obs, deterministic=, action_masks=)`` returns flat joint actions
+    :param observation: ``shape`` (one team observation) or ``(B, *shape)``
+    :param deterministic: most likely options instead of sampling
+    :param action_masks: flat masks, one row per team observation, or None
+    :param shape: the team observation's shape ``(n_agents, obs_dim)``
+    :return: the flat joint action(s) and None
+    :raises ValueError: for an observation of another shape, or one with NaN or infinite values
+    """
+    policy.set_training_mode(False)
+    obs = np.asarray(observation, dtype=np.float32)
+    if obs.shape[-2:] != tuple(shape) or obs.ndim not in (2, 3):
+        raise ValueError(
+            f"The observation of shape {obs.shape} does not fit the team view {tuple(shape)} (one observation) "
+            "or (batch, *shape)."
+        )
+    if not np.all(np.isfinite(obs)):
+        raise ValueError("The observation contains NaN or infinite values.")
+    obs_t = th.as_tensor(obs.reshape(-1, *shape), device=policy.device)
+    masks_t = None
+    if action_masks is not None:
+        masks_t = th.as_tensor(np.asarray(action_masks, dtype=bool).reshape(obs_t.shape[0], -1), device=policy.device)
+    with th.no_grad():
+        actions = policy._predict(obs_t, deterministic=deterministic, action_masks=masks_t).cpu().numpy()
+    return (actions[0] if obs.ndim == 2 else actions), None
+
+
+def team_spaces(
+    observation_space: spaces.Space, action_space: spaces.Space, algorithm: str = "MA2DBT"
+) -> tuple[int, int, np.ndarray]:
+    """Check that the spaces are a team view and return (n_agents, obs_dim, per-agent sub-action sizes).
+
+    :param observation_space: expected ``Box(n_agents, obs_dim)``
+    :param action_space: expected ``MultiDiscrete`` of n equal agent blocks
+    :param algorithm: the algorithm named in the error messages
+    :return: ``(n_agents, obs_dim, nvec_agent)``
+    """
+    if isinstance(action_space, spaces.Box):
+        raise TypeError(
+            f"{algorithm} needs discrete sub-actions (a MultiDiscrete team action); got a Box action space. "
+            "Discretise continuous controls, or use an algorithm for continuous actions."
+        )
+    if not isinstance(observation_space, spaces.Box) or len(observation_space.shape) != 2:
+        raise TypeError(
+            f"{algorithm} needs a team view: observation Box(n_agents, obs_dim), got {observation_space}. "
+            "Wrap a PettingZoo ParallelEnv with sb3_ma2dbt.TeamEnv (registered env ids already are)."
+        )
+    if not isinstance(action_space, (spaces.MultiDiscrete, spaces.Discrete)):
+        raise TypeError(f"{algorithm} needs a MultiDiscrete team action space, got {type(action_space).__name__}.")
+    n_agents, obs_dim = (int(s) for s in observation_space.shape)
+    nvec = np.array([action_space.n]) if isinstance(action_space, spaces.Discrete) else np.asarray(action_space.nvec)
+    if nvec.ndim != 1 or len(nvec) % n_agents != 0:
+        raise ValueError(
+            f"The team action space {action_space} does not split into {n_agents} equal agent blocks "
+            f"(observation {observation_space.shape}); is this a team view?"
+        )
+    nvec_agent = nvec.reshape(n_agents, -1)
+    if not np.all(nvec_agent == nvec_agent[0]):
+        raise ValueError(
+            f"Agents have unequal sub-action spaces {nvec_agent.tolist()}; {algorithm} needs agents that share spaces."
+        )
+    return n_agents, obs_dim, nvec_agent[0].astype(np.int64)
 
 
 def mlp(

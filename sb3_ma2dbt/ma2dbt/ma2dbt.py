@@ -20,7 +20,8 @@ from sb3_ma2dbt.ma2dbt.baselines import CriticOutputs, get_baseline, td_lambda_t
 from sb3_ma2dbt.common.buffers import TeamRolloutBuffer
 from sb3_ma2dbt.ma2dbt.critic import TokenQCritic
 from sb3_ma2dbt.common.devices import check_device
-from sb3_ma2dbt.common.policies import TeamTransformerPolicy, team_spaces
+from sb3_ma2dbt.common.team_policies import team_spaces
+from sb3_ma2dbt.ma2dbt.policies import TeamTransformerPolicy
 from sb3_ma2dbt.common.team_algorithm import TeamAlgorithm
 from sb3_ma2dbt.ma2dbt.policies import MlpPolicy
 
@@ -40,7 +41,7 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
     Paper: Gao et al., "A Sequential Decision Algorithm of Reinforcement Learning for Composite Action
     Space", IEEE Access, section III and Algorithm 1. Each team's
     joint composite action is one sequence of L = n·d single choices decided autoregressively by an
-    encoder–decoder transformer (:class:`~sb3_ma2dbt.common.policies.TeamTransformerPolicy`) and trained
+    encoder–decoder transformer (:class:`~sb3_ma2dbt.ma2dbt.policies.TeamTransformerPolicy`) and trained
     with PPO's clipped surrogate per token (eq. 14).
 
     The env must be a team view (:class:`sb3_ma2dbt.TeamEnv`, which every registered id returns):

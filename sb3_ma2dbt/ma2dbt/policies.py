@@ -1,7 +1,442 @@
-"""Policy aliases of MA2DBT (sb3-contrib layout: the machinery lives in ``sb3_ma2dbt.common.policies``)."""
+"""The MA2DBT actor-critic: an encoder over agents and an autoregressive decoder over sub-action tokens.
 
-from sb3_ma2dbt.common.policies import TeamTransformerPolicy
+Paper: Gao et al., "A Sequential Decision Algorithm of Reinforcement Learning for Composite Action
+Space" (IEEE Access), section III, Fig. 2. One joint decision of n agents with d sub-actions each is a
+sequence of L = n·d single categorical choices (*tokens*), decided one after another (section III.A):
 
+* **order** — ``decision_order="agent"``: agent 0's d sub-actions, then agent 1's, ... (the paper's
+  better order); ``"action"``: sub-action 0 of every agent, then sub-action 1, ... (paper Fig. 6);
+* **encoder** — each agent's observation → Linear + GELU + agent embedding → bidirectional blocks over
+  the agents → representations (B, n, d_model) and a value V(oⁱ) per agent;
+* **decoder** — token t's input is the embedding of token t−1's chosen option (a start token at
+  t = 0), plus a learned embedding of token t's position (its agent and sub-action type), plus a
+  projection of its own agent's representation; causal self-attention over earlier tokens and
+  attention to every agent's representation; one output head per sub-action type;
+* ``split_actions=False`` gives MAT's view instead: one token per agent over the product of its
+  sub-actions (first sub-action most significant).
+
+At rollout the decoder runs incrementally with a key/value cache (one token per step); in training one
+teacher-forced pass scores the stored sequence. Invalid options (the env's action masks) are masked
+in both paths alike.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch as th
+import torch.nn.functional as F
+from gymnasium import spaces
+from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
+from torch import nn
+
+from sb3_ma2dbt.common.fast_decode import FastDecision
+from sb3_ma2dbt.common.team_policies import predict_team, team_spaces
+from sb3_ma2dbt.common.transformer import Decoder, Encoder, TransformerConfig
+
+__all__ = ["DECISION_ORDERS", "MlpPolicy", "TeamTransformerPolicy"]
+
+DECISION_ORDERS = ("agent", "action")
+_MASKED_LOGIT = -1e8  # exp() underflows to exactly 0 in float32, and 0 · (−1e8) stays finite in the entropy
+
+
+class TeamTransformerPolicy(ActorCriticPolicy):
+    """Encoder–decoder transformer actor with per-agent values (the MA2DBT / MAT actor).
+
+    :param observation_space: the team observation space ``Box(n_agents, obs_dim)``
+    :param action_space: the flat joint ``MultiDiscrete`` action space (agent-major)
+    :param lr_schedule: learning-rate schedule of the actor optimizer
+    :param d_model: transformer width
+    :param n_blocks: blocks in the encoder and in the decoder each
+    :param n_head: attention heads of a ``vanilla`` block
+    :param block: ``"delight"`` (DeLighT blocks, the default) or ``"vanilla"``
+    :param decision_order: ``"agent"`` (agent priority, the default) or ``"action"`` (action priority)
+    :param split_actions: one token per sub-action (True, MA2DBT) or one token per agent over the product
+        of its sub-actions (False, MAT's view)
+    :param dropout: dropout inside the blocks
+    :param transformer_kwargs: further fields of :class:`~sb3_ma2dbt.common.transformer.TransformerConfig`
+        (DeLighT depths and width multiplier; ``norm="post"`` and ``cross_attention="mat"``: MAT's vanilla blocks, ...)
+    :param ortho_init: orthogonal initialisation of the linear layers outside the blocks
+    :param optimizer_class: the optimizer
+    :param optimizer_kwargs: its keyword arguments
+    :param use_sde: must be False (SB3 passes it)
+    :param fast_decode: decide with the compiled inference path of :mod:`sb3_ma2dbt.common.fast_decode` where it
+        can run (CPU, no active dropout, a C compiler available); same distribution as the torch path, 20–45x faster
+        at batch 1 (``docs/results/decision_time.md``)
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Box,
+        action_space: spaces.MultiDiscrete,
+        lr_schedule: Schedule,
+        d_model: int = 64,
+        n_blocks: int = 1,
+        n_head: int = 1,
+        block: str = "delight",
+        decision_order: str = "agent",
+        split_actions: bool = True,
+        dropout: float = 0.0,
+        transformer_kwargs: dict[str, Any] | None = None,
+        ortho_init: bool = True,
+        optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
+        optimizer_kwargs: dict[str, Any] | None = None,
+        use_sde: bool = False,
+        fast_decode: bool = True,
+    ) -> None:
+        if use_sde:
+            raise ValueError("gSDE exploration is for continuous actions; MA2DBT's actions are discrete.")
+        if decision_order not in DECISION_ORDERS:
+            raise ValueError(f"Unknown decision_order {decision_order!r}; choose one of {DECISION_ORDERS}.")
+        if block not in ("delight", "vanilla"):
+            raise ValueError(f"Unknown block {block!r}; choose 'delight' or 'vanilla'.")
+        self.n_agents, self.obs_dim, self.nvec_agent = team_spaces(observation_space, action_space)
+        self.d_model, self.n_blocks, self.n_head, self.block = d_model, n_blocks, n_head, block
+        self.decision_order, self.split_actions, self.dropout = decision_order, bool(split_actions), dropout
+        self.transformer_kwargs = dict(transformer_kwargs or {})
+        self.fast_decode = bool(fast_decode)
+        self._fast_decision = FastDecision()
+        super().__init__(
+            observation_space,
+            action_space,
+            lr_schedule,
+            net_arch=[],
+            ortho_init=ortho_init,
+            optimizer_class=optimizer_class,
+            optimizer_kwargs=optimizer_kwargs,
+        )
+
+    # ------------------------------------------------------------------ construction
+    def _token_tables(self) -> None:
+        """Index tables of the token sequence (decision order), the option embeddings and the masks."""
+        n, d = self.n_agents, len(self.nvec_agent)
+        sub_size = int(self.nvec_agent.sum())
+        sub_offset = np.concatenate([[0], np.cumsum(self.nvec_agent)[:-1]])
+        if self.split_actions:
+            if self.decision_order == "agent":
+                tok_agent, tok_type = np.repeat(np.arange(n), d), np.tile(np.arange(d), n)
+            else:
+                tok_agent, tok_type = np.tile(np.arange(n), d), np.repeat(np.arange(d), n)
+            type_sizes = self.nvec_agent.copy()
+            tok_env_index = tok_agent * d + tok_type
+            m_max = int(type_sizes.max())
+            # mask_index[t, k]: position in the flat env mask of option k of token t; padding -> the extra False slot
+            mask_index = np.full((len(tok_agent), m_max), n * sub_size, dtype=np.int64)
+            for t, (i, j) in enumerate(zip(tok_agent, tok_type)):
+                mask_index[t, : type_sizes[j]] = i * sub_size + sub_offset[j] + np.arange(type_sizes[j])
+            digits = np.zeros((1, d), dtype=np.int64)
+        else:
+            tok_agent, tok_type = np.arange(n), np.zeros(n, dtype=np.int64)
+            product = int(np.prod(self.nvec_agent))
+            type_sizes = np.array([product])
+            tok_env_index = np.arange(n)  # unused in the product view
+            m_max = product
+            mask_index = np.zeros((n, 1), dtype=np.int64)
+            # digits[k, j]: sub-action j of product option k, the first sub-action most significant
+            digits = np.stack(np.unravel_index(np.arange(product), tuple(self.nvec_agent)), axis=1).astype(np.int64)
+        self.n_tokens = len(tok_agent)
+        self.type_sizes = type_sizes
+        self.m_max = m_max
+        type_offset = np.concatenate([[0], np.cumsum(type_sizes)[:-1]])
+        self.n_options = int(type_sizes.sum())
+        self.start_index = self.n_options
+        col_index = np.zeros((len(type_sizes), m_max), dtype=np.int64)
+        col_valid = np.zeros((len(type_sizes), m_max), dtype=bool)
+        for j, m in enumerate(type_sizes):
+            col_index[j, :m] = type_offset[j] + np.arange(m)
+            col_valid[j, :m] = True
+        buffers = {
+            "tok_agent": tok_agent,
+            "tok_type": tok_type,
+            "tok_env_index": tok_env_index,
+            "tok_col_index": col_index[tok_type],  # (L, m_max) head column of each option of each token
+            "tok_col_valid": col_valid[tok_type],  # (L, m_max)
+            "tok_type_offset": type_offset[tok_type],  # (L,)
+            "mask_index": mask_index,
+            "digits": digits,
+            "sub_offset": sub_offset,
+            "product_weights": np.array([int(np.prod(self.nvec_agent[j + 1 :])) for j in range(d)], dtype=np.int64),
+        }
+        for name, value in buffers.items():
+            self.register_buffer(name, th.as_tensor(np.asarray(value)), persistent=False)
+        # (first, last + 1) head rows of each token's sub-action type
+        self._tok_slices = [(int(type_offset[j]), int(type_offset[j] + type_sizes[j])) for j in tok_type]
+
+    def _build(self, lr_schedule: Schedule) -> None:
+        self._token_tables()
+        cfg = TransformerConfig(
+            d_model=self.d_model,
+            n_head=self.n_head,
+            n_blocks=self.n_blocks,
+            block=self.block,
+            dropout=self.dropout,
+            max_len=self.n_tokens,
+            **self.transformer_kwargs,
+        )
+        self.transformer_config = cfg
+        d_model = self.d_model
+        self.obs_embed = nn.Sequential(nn.LayerNorm(self.obs_dim), nn.Linear(self.obs_dim, d_model), nn.GELU())
+        self.agent_embed = nn.Parameter(th.zeros(self.n_agents, d_model))
+        self.encoder = Encoder(cfg)
+        self.value_head = nn.Sequential(nn.Linear(d_model, d_model), nn.GELU(), nn.Linear(d_model, 1))
+        self.option_embed = nn.Embedding(self.n_options + 1, d_model)  # every option of every type, then the start token
+        self.token_pos_embed = nn.Parameter(th.zeros(self.n_tokens, d_model))
+        self.rep_proj = nn.Linear(d_model, d_model)
+        self.decoder = Decoder(cfg)
+        self.action_head = nn.Linear(d_model, self.n_options)  # rows of type j: one head per sub-action type
+        nn.init.normal_(self.agent_embed, std=0.02)
+        nn.init.normal_(self.token_pos_embed, std=0.02)
+        if self.ortho_init:
+            for module, gain in ((self.obs_embed[1], np.sqrt(2)), (self.value_head[0], np.sqrt(2)), (self.rep_proj, 1.0)):
+                nn.init.orthogonal_(module.weight, gain=gain)
+                nn.init.zeros_(module.bias)
+            nn.init.orthogonal_(self.value_head[2].weight, gain=1.0)
+            nn.init.orthogonal_(self.action_head.weight, gain=0.01)
+            nn.init.zeros_(self.action_head.bias)
+        self.optimizer = self.optimizer_class(self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)  # type: ignore[call-arg]
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        for key in ("net_arch", "activation_fn", "log_std_init", "squash_output", "full_std", "use_expln", "use_sde"):
+            data.pop(key, None)
+        for key in ("features_extractor_class", "features_extractor_kwargs", "share_features_extractor", "normalize_images"):
+            data.pop(key, None)
+        data.update(
+            d_model=self.d_model,
+            n_blocks=self.n_blocks,
+            n_head=self.n_head,
+            block=self.block,
+            decision_order=self.decision_order,
+            split_actions=self.split_actions,
+            dropout=self.dropout,
+            transformer_kwargs=self.transformer_kwargs,
+            fast_decode=self.fast_decode,
+        )
+        return data
+
+    # ------------------------------------------------------------------ pieces
+    def encode(self, obs: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        """Encode the agents' observations.
+
+        :param obs: ``(B, n, obs_dim)``
+        :return: representations ``(B, n, d_model)`` and values ``(B, n)``
+        """
+        x = self.obs_embed(obs.float()) + self.agent_embed  # (B, n, d_model)
+        rep = self.encoder(x)  # (B, n, d_model)
+        return rep, self.value_head(rep).squeeze(-1)
+
+    def _token_memory(self, rep: th.Tensor) -> th.Tensor | None:
+        """The encoder row of each token's agent ``(B, L, d_model)`` where the decoder needs it (MAT cross-attention)."""
+        return rep[:, self.tok_agent] if self.decoder.needs_token_memory else None
+
+    def token_masks(self, action_masks: th.Tensor | None, batch: int) -> th.Tensor:
+        """Valid options per token, decision order.
+
+        :param action_masks: ``(B, n * sum(nvec_agent))`` flat env masks, or None (all valid)
+        :param batch: B
+        :return: ``(B, L, m_max)`` bool
+        """
+        valid = self.tok_col_valid.unsqueeze(0).expand(batch, -1, -1)
+        if action_masks is None:
+            return valid
+        flat = action_masks.to(dtype=th.bool, device=valid.device).reshape(batch, -1)
+        if self.split_actions:
+            padded = th.cat([flat, th.zeros(batch, 1, dtype=th.bool, device=flat.device)], dim=1)
+            return padded[:, self.mask_index] & valid  # (B, L, m_max)
+        sub = flat.reshape(batch, self.n_agents, -1)  # (B, n, sum m)
+        idx = (self.sub_offset + self.digits).reshape(-1)  # (K * d,)
+        return sub[:, :, idx].reshape(batch, self.n_agents, self.m_max, -1).all(dim=-1)  # (B, n, K)
+
+    def actions_to_tokens(self, actions: th.Tensor) -> th.Tensor:
+        """Flat env actions ``(B, n * d)`` (agent-major) → token choices ``(B, L)`` in decision order."""
+        actions = actions.long()
+        if self.split_actions:
+            return actions[:, self.tok_env_index]
+        per_agent = actions.reshape(actions.shape[0], self.n_agents, -1)
+        return (per_agent * self.product_weights).sum(-1)
+
+    def tokens_to_actions(self, tokens: th.Tensor) -> th.Tensor:
+        """Token choices ``(B, L)`` in decision order → flat env actions ``(B, n * d)`` (agent-major)."""
+        if self.split_actions:
+            actions = th.empty_like(tokens)
+            actions[:, self.tok_env_index] = tokens
+            return actions
+        return self.digits[tokens].reshape(tokens.shape[0], -1)
+
+    def _masked_logits(self, h: th.Tensor, valid: th.Tensor) -> th.Tensor:
+        """Logits ``(B, L, m_max)`` of every token from decoder outputs ``(B, L, d_model)``."""
+        logits = self.action_head(h)  # (B, L, n_options)
+        logits = th.gather(logits, 2, self.tok_col_index.unsqueeze(0).expand(h.shape[0], -1, -1))  # (B, L, m_max)
+        return logits.masked_fill(~valid, _MASKED_LOGIT)
+
+    # ------------------------------------------------------------------ the two paths
+    def _teacher_forced(
+        self, obs: th.Tensor, actions: th.Tensor, action_masks: th.Tensor | None
+    ) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+        """One teacher-forced pass: values ``(B, n)``, tokens ``(B, L)``, masked log π of every option ``(B, L, m_max)``."""
+        batch = obs.shape[0]
+        rep, values = self.encode(obs)
+        tokens = self.actions_to_tokens(actions)  # (B, L)
+        gid = tokens + self.tok_type_offset  # (B, L) option ids
+        start = th.full((batch, 1), self.start_index, dtype=th.long, device=gid.device)
+        prev = th.cat([start, gid[:, :-1]], dim=1)  # shift right: token t sees the option chosen at t-1
+        x = self.option_embed(prev) + self.token_pos_embed + self.rep_proj(rep)[:, self.tok_agent]  # (B, L, d_model)
+        h = self.decoder(x, rep, self._token_memory(rep))  # (B, L, d_model)
+        logits = self._masked_logits(h, self.token_masks(action_masks, batch))
+        return values, tokens, F.log_softmax(logits, dim=-1)  # (B, L, m_max)
+
+    def evaluate_actions(  # type: ignore[override]
+        self, obs: th.Tensor, actions: th.Tensor, action_masks: th.Tensor | None = None
+    ) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+        """Teacher-forced pass: values, per-token log-probabilities and entropies of stored actions.
+
+        :param obs: ``(B, n, obs_dim)``
+        :param actions: ``(B, n * d)`` flat env actions
+        :param action_masks: ``(B, n * sum(nvec_agent))`` or None
+        :return: values ``(B, n)``, log_prob ``(B, L)``, entropy ``(B, L)`` (decision order)
+        """
+        values, tokens, log_p = self._teacher_forced(obs, actions, action_masks)
+        log_prob = th.gather(log_p, 2, tokens.unsqueeze(-1)).squeeze(-1)
+        entropy = -(log_p.exp() * log_p).sum(-1)
+        return values, log_prob, entropy
+
+    @th.no_grad()
+    def token_probs(
+        self, obs: th.Tensor, actions: th.Tensor, action_masks: th.Tensor | None = None
+    ) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+        """The masked π of every token given the stored earlier tokens (what the baselines average over).
+
+        :param obs: ``(B, n, obs_dim)``
+        :param actions: ``(B, n * d)`` flat env actions
+        :param action_masks: ``(B, n * sum(nvec_agent))`` or None
+        :return: values ``(B, n)``, tokens ``(B, L)``, probabilities ``(B, L, m_max)`` (0 on masked options)
+        """
+        values, tokens, log_p = self._teacher_forced(obs, actions, action_masks)
+        probs = log_p.exp()
+        return values, tokens, probs * self.token_masks(action_masks, obs.shape[0])
+
+    @th.no_grad()
+    def sample(
+        self,
+        obs: th.Tensor,
+        deterministic: bool = False,
+        action_masks: th.Tensor | None = None,
+        use_cache: bool = True,
+        fast: bool | None = None,
+    ) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+        """Autoregressive decoding: with the key/value cache, one decoder step per token.
+
+        :param obs: ``(B, n, obs_dim)``
+        :param deterministic: take each token's most likely option instead of sampling
+        :param action_masks: ``(B, n * sum(nvec_agent))`` or None
+        :param use_cache: False re-runs the decoder over the whole prefix for every token (MAT's way;
+            for benchmarks and tests)
+        :param fast: use the compiled path (:mod:`~sb3_ma2dbt.common.fast_decode`: same distribution, sampled with
+            one ``torch.rand`` draw per decision) where it can run; None: the policy's ``fast_decode``. Only with
+            ``use_cache``; never while dropout is active
+        :return: flat env actions ``(B, n * d)``, values ``(B, n)``, per-token log_prob ``(B, L)``
+        """
+        if use_cache and (self.fast_decode if fast is None else fast) and not (self.training and self.dropout > 0):
+            out = self._fast_decision.decide(self, obs, deterministic, action_masks)
+            if out is not None:
+                return out
+        batch = obs.shape[0]
+        rep, values = self.encode(obs)
+        pos = self.token_pos_embed + self.rep_proj(rep)[:, self.tok_agent]  # (B, L, d_model), fixed per decision
+        token_memory = self._token_memory(rep)
+        cache = self.decoder.init_cache(rep, self.n_tokens, token_memory=token_memory) if use_cache else None
+        inputs = th.empty(batch, self.n_tokens, self.d_model, device=obs.device)  # the prefix, when re-decoding
+        # Everything that does not depend on the choices is prepared once per decision, so that one token
+        # costs one decoder step and a handful of small ops (the rollout is the hot loop).
+        pos_t = pos.unsqueeze(2).unbind(1)  # L views (B, 1, d_model)
+        if action_masks is None:
+            penalty_t: list[th.Tensor | None] = [None] * self.n_tokens
+        else:
+            penalty = (~self.token_masks(action_masks, batch)).float() * _MASKED_LOGIT  # (B, L, m_max)
+            penalty_t = [p[:, : hi - lo] for p, (lo, hi) in zip(penalty.unbind(1), self._tok_slices)]
+        weight, bias = self.action_head.weight, self.action_head.bias
+        heads = [(weight[lo:hi], bias[lo:hi], lo) for lo, hi in self._tok_slices]
+        emb = self.option_embed.weight
+        choices, log_probs = [], []
+        x = emb[self.start_index].expand(batch, 1, -1) + pos_t[0]  # (B, 1, d_model)
+        for t in range(self.n_tokens):
+            if cache is not None:
+                h = self.decoder.step(x, cache)[:, 0]  # (B, d_model)
+            else:
+                inputs[:, t : t + 1] = x
+                h = self.decoder(inputs[:, : t + 1], rep, token_memory)[:, t]  # (B, d_model)
+            w, b, lo = heads[t]
+            logits = F.linear(h, w, b)  # (B, m_t)
+            if penalty_t[t] is not None:
+                logits = logits + penalty_t[t]
+            log_p = F.log_softmax(logits, dim=-1)
+            choice = log_p.argmax(-1, keepdim=True) if deterministic else th.multinomial(log_p.exp(), 1)  # (B, 1)
+            choices.append(choice)
+            log_probs.append(log_p.gather(1, choice))
+            if t + 1 < self.n_tokens:
+                x = F.embedding(choice + lo, emb) + pos_t[t + 1]  # (B, 1, d_model): the next token's input
+        tokens, log_prob = th.cat(choices, dim=1), th.cat(log_probs, dim=1)  # (B, L)
+        return self.tokens_to_actions(tokens), values, log_prob
+
+    def invalidate_fast_decode(self) -> None:
+        """Make the compiled path repack the parameters before its next decision.
+
+        Needed only after writing into a parameter through ``p.data`` in place (``p.data.copy_(...)``), which
+        PyTorch hides from the version counters the compiled path watches; optimizer steps, ``load_state_dict``
+        and in-place updates of the parameters themselves are detected.
+        """
+        self._fast_decision.invalidate()
+
+    # ------------------------------------------------------------------ the SB3 policy API
+    def _check_obs(self, obs: th.Tensor) -> None:
+        if not th.isfinite(obs).all():
+            raise ValueError("NaN or infinite values in the observation given to the MA2DBT policy.")
+
+    def forward(  # type: ignore[override]
+        self, obs: th.Tensor, deterministic: bool = False, action_masks: th.Tensor | None = None
+    ) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+        """Actions, per-agent values and per-token log-probabilities (rollout path)."""
+        self._check_obs(obs)
+        return self.sample(obs, deterministic=deterministic, action_masks=action_masks)
+
+    def _predict(
+        self, observation: PyTorchObs, deterministic: bool = False, action_masks: th.Tensor | None = None
+    ) -> th.Tensor:  # type: ignore[override]
+        # predict_team checked the observation already
+        return self.sample(observation, deterministic=deterministic, action_masks=action_masks)[0]  # type: ignore[arg-type]
+
+    def predict(  # type: ignore[override]
+        self,
+        observation: np.ndarray,
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+        action_masks: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        """SB3's ``predict`` with optional action masks (single observation or batch).
+
+        :param observation: ``(n, obs_dim)`` or ``(B, n, obs_dim)``
+        :param state: unused (no recurrence)
+        :param episode_start: unused
+        :param deterministic: most likely option per token instead of sampling
+        :param action_masks: flat masks ``(n * sum(nvec_agent),)`` or ``(B, ...)``, or None
+        :return: actions and None
+        """
+        return predict_team(self, observation, deterministic, action_masks, self.observation_space.shape)
+
+    def predict_values(self, obs: PyTorchObs) -> th.Tensor:  # type: ignore[override]
+        """Per-agent values ``(B, n)``."""
+        return self.encode(obs)[1]  # type: ignore[arg-type]
+
+    def get_distribution(self, obs: PyTorchObs) -> Any:  # type: ignore[override]
+        """Not available: the joint distribution is autoregressive; use :meth:`evaluate_actions` or :meth:`sample`."""
+        raise TypeError(
+            "An autoregressive team policy has no single SB3 Distribution object; use evaluate_actions() for "
+            "log-probabilities of given actions or sample() to draw them."
+        )
+
+
+#: The SB3 alias (``MA2DBT("MlpPolicy", env)``).
 MlpPolicy = TeamTransformerPolicy
-
-__all__ = ["MlpPolicy"]

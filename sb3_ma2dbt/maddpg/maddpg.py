@@ -19,7 +19,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from sb3_ma2dbt.maddpg.buffers import TeamReplayBuffer, TeamReplayBufferSamples
 from sb3_ma2dbt.maddpg.policies import MADDPGPolicy
 from sb3_ma2dbt.common.devices import check_device
-from sb3_ma2dbt.common.policies import team_spaces
+from sb3_ma2dbt.common.team_policies import team_spaces
 from sb3_ma2dbt.common.team_algorithm import TeamAlgorithm
 from sb3_ma2dbt.maddpg.policies import MlpPolicy
 

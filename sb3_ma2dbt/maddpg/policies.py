@@ -28,7 +28,7 @@ from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
 from sb3_ma2dbt.common.team_policies import TeamBasePolicy, mlp
-from sb3_ma2dbt.common.policies import team_spaces
+from sb3_ma2dbt.common.team_policies import team_spaces
 
 __all__ = ["MADDPGPolicy", "MlpPolicy", "straight_through_gumbel"]
 

@@ -20,7 +20,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from sb3_ma2dbt.mappo.buffers import MAPPORolloutBuffer
 from sb3_ma2dbt.mappo.policies import MAPPOPolicy
 from sb3_ma2dbt.common.devices import check_device
-from sb3_ma2dbt.common.policies import team_spaces
+from sb3_ma2dbt.common.team_policies import team_spaces
 from sb3_ma2dbt.common.team_algorithm import TeamAlgorithm
 from sb3_ma2dbt.mappo.policies import MlpPolicy
 

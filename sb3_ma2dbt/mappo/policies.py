@@ -26,7 +26,7 @@ from sb3_contrib.common.maskable.distributions import MaskableMultiCategoricalDi
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
-from sb3_ma2dbt.common.policies import team_spaces
+from sb3_ma2dbt.common.team_policies import team_spaces
 from sb3_ma2dbt.common.team_policies import TeamBasePolicy, mlp
 from sb3_ma2dbt.common.value_norm import ValueNorm
 
