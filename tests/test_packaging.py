@@ -130,3 +130,14 @@ def test_the_wheel_ships_the_zoo_configs_and_the_clis_find_them(tmp_path):
     out = _run(code, tmp_path, env={**os.environ, "PYTHONPATH": str(target)})
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.split() == [*configs, "True"]
+
+
+def test_the_main_job_help_shows_its_real_name_and_defaults(capsys):
+    from sb3_ma2dbt.__main__ import main
+
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--help"])
+    assert exit_info.value.code == 0
+    text = " ".join(capsys.readouterr().out.split())  # argparse wraps lines
+    assert text.startswith("usage: python -m sb3_ma2dbt")
+    assert "--num-threads NUM_THREADS" in text and "(default: 1)" in text and "(default: 20000)" in text
