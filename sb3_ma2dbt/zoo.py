@@ -51,7 +51,7 @@ from typing import Any
 import gymnasium as gym
 import yaml
 from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.vec_env import SubprocVecEnv, VecEnv, VecMonitor
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecMonitor
 from torch import nn
 
 import envs
@@ -124,6 +124,9 @@ def _config_dir() -> Path:
 
 #: The folder of ``<algo>.yml`` configs, found in a wheel install as in an editable one or a source tree.
 CONFIG_DIR = _config_dir()
+
+#: The env whose training and evaluation envs are the batched ``envs.escort.EscortVecEnv``.
+ESCORT_ID = "EscortEnv-v0"
 
 #: Keys of a config entry that the RL Zoo consumes itself (not passed to the algorithm).
 ZOO_KEYS = frozenset(
@@ -408,6 +411,8 @@ class ZooExperimentManager(ExperimentManager):
         :return: the VecEnv
         """
         if self.algo != "ippo" or eval_env:
+            if self.env_name.gym_id == ESCORT_ID and self._plain_envs():
+                return self._escort_vec_env(n_envs, eval_env=eval_env, no_log=no_log)
             return super().create_envs(n_envs, eval_env=eval_env, no_log=no_log)
         from sb3_ma2dbt.common.supersuit_vec import make_supersuit_vec_env
 
@@ -420,6 +425,30 @@ class ZooExperimentManager(ExperimentManager):
             os.makedirs(log_dir, exist_ok=True)
         venv = VecMonitor(venv, filename=None if log_dir is None else os.path.join(log_dir, "0"))
         return self._maybe_normalize(venv, eval_env=False)
+
+    def _plain_envs(self) -> bool:
+        """Whether the config asks for no env wrapper, VecEnv class or frame stacking of its own."""
+        wrapped = self.env_wrapper is not None or self.vec_env_wrapper is not None or self.frame_stack is not None
+        return not wrapped and self.vec_env_class is DummyVecEnv and not self.vec_env_kwargs
+
+    def _escort_vec_env(self, n_envs: int, eval_env: bool, no_log: bool) -> VecEnv:
+        """The escort env's batched VecEnv (``envs.escort.EscortVecEnv``: the same trajectories as rl_zoo3's
+        ``make_vec_env`` of team views, stepped in one compiled call), under ``VecMonitor``.
+
+        :param n_envs: env copies
+        :param eval_env: an evaluation env (its own kwargs, no monitor file)
+        :param no_log: do not write ``monitor.csv``
+        :return: the VecEnv
+        """
+        from envs.escort import EscortVecEnv
+
+        kwargs = self.eval_env_kwargs if eval_env else self.env_kwargs
+        log_dir = None if eval_env or no_log else self.save_path
+        if log_dir is not None:
+            os.makedirs(log_dir, exist_ok=True)
+        venv = EscortVecEnv(n_envs, seed=self.seed, **(kwargs or {}))
+        venv = VecMonitor(venv, filename=None if log_dir is None else os.path.join(log_dir, "0"), **self.monitor_kwargs)
+        return self._maybe_normalize(venv, eval_env)
 
     def hyperparameters_optimization(self) -> None:
         """rl_zoo3's ``-optimize``, after making sure an RDB storage has its tables (see :func:`prepare_rdb_storage`)."""

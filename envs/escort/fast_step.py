@@ -68,11 +68,11 @@ _KD = (
     "HALF INV_DIAG START_X START_Y REL_X REL_Y WAY_X WAY_Y NOISE INV_NOISE C_JAM G_T BW HALF_BW SIDE_K SAFE_PD "
     "SCAN_DEPTH COS_HALF RECON_Q CROSS_LO CROSS_HI FIRE_RANGE KILL_P RELOAD_S BOMBER_SPEED SAFE_TIME INV_TOP_SPEED "
     "INV_TOP_POWER JAM_RANGE INV_HOLD R_CLOSING R_HOLD R_RECON R_JAM R_SAFE R_LOSS R_SUCCESS COV_R COV_R2 COV_BIG "
-    "COV_BB COV_SBIG COV_DISC COV_PI_BB_DISC TABLE_X0 TABLE_STEP"
+    "COV_BB COV_SBIG COV_DISC COV_PI_BB_DISC TABLE_X0 TABLE_STEP DIAG TOP_SPEED JAM_POWER_MAX BAND_CAPS_F"
 ).split()
 _KI = (
     "N R F K NSLOTS OBS_DIM TAIL NACT MASK_W HAS_RECON HAS_JAM PAPER COL_SCAN COL_JAM OFF_JAM SMOOTH CONFIRM "
-    "BAND_CAPS MAX_CYCLES LEVEL_RECON TABLE_LEN"
+    "BAND_CAPS MAX_CYCLES LEVEL_RECON TABLE_LEN STATE_DIM"
 ).split()
 _S = (
     "T POINT_SAFE SAFE_STREAK MAX_STREAK PHASE ALL_ALIVE ANY_ALIVE ANY_JAM RELOADING AT_EDGE NRANK SUCCESS "
@@ -877,6 +877,75 @@ int escort_step(const i64 *P, int phase) {
     phase_finish(P);
     return 0;
 }
+
+static float min1(double x) { return (float)(1.0 < x ? 1.0 : x); }
+
+/* EscortEnv.state(): the same float64 values, cast to float32 (numpy's astype) */
+void escort_state(const i64 *P, float *out) {
+    const double *KD = PTR(const double, KD);
+    const i64 *KI = PTR(const i64, KI);
+    const i64 *S = PTR(const i64, S);
+    const int n = (int)KI[KI_N], r = (int)KI[KI_R], f = (int)KI[KI_F];
+    const double diag = KD[KD_DIAG];
+    const double *pos = PTR(const double, UAV_POS), *scan_u = PTR(const double, SCAN_U);
+    const double *speed = PTR(const double, SPEED), *jam_power = PTR(const double, JAM_POWER);
+    const double *radar_pos = PTR(const double, RADAR_POS), *est = PTR(const double, ESTIMATE);
+    const double *jam_effect = PTR(const double, JAM_EFFECT), *pd_point = PTR(const double, PD_POINT);
+    const double *fire_pos = PTR(const double, FIRE_POS), *fire_reload = PTR(const double, FIRE_RELOAD);
+    const double *bomber = PTR(const double, BOMBER_POS);
+    const i64 *band_ext = PTR(const i64, BAND_EXT), *captures = PTR(const i64, CAPTURES);
+    const u8 *alive = PTR(const u8, ALIVE), *tracked = PTR(const u8, TRACKED), *warned = PTR(const u8, WARNED);
+    const u8 *jam_eff = PTR(const u8, JAM_EFFECTIVE), *covers = PTR(const u8, COVERS), *located = PTR(const u8, LOCATED);
+    const u8 *band_known = PTR(const u8, BAND_KNOWN), *ranked = PTR(const u8, RANKED);
+    float *o = out;
+    for (int j = 0; j < n; j++) {
+        *o++ = (float)(pos[2 * j] / diag);
+        *o++ = (float)(pos[2 * j + 1] / diag);
+        *o++ = (float)scan_u[2 * j];
+        *o++ = (float)scan_u[2 * j + 1];
+        *o++ = (float)alive[j];
+        *o++ = (float)(speed[j] / KD[KD_TOP_SPEED]);
+        *o++ = (float)(jam_power[j] / KD[KD_JAM_POWER_MAX]);
+        *o++ = (float)tracked[j];
+        *o++ = (float)warned[j];
+        for (int i = 0; i < r; i++) *o++ = (float)jam_eff[j * r + i];
+    }
+    for (int i = 0; i < r; i++) {
+        *o++ = (float)(radar_pos[2 * i] / diag);
+        *o++ = (float)(radar_pos[2 * i + 1] / diag);
+        for (int b = 0; b < 3; b++) *o++ = (float)(band_ext[i] == b);
+        *o++ = (float)covers[i];
+        *o++ = (float)located[i];
+        *o++ = (float)band_known[i];
+        *o++ = (float)ranked[i];
+        *o++ = min1((double)captures[i] / KD[KD_BAND_CAPS_F]);
+        *o++ = (float)jam_effect[i];
+        *o++ = (float)pd_point[i];
+        *o++ = located[i] ? (float)(hypot(est[2 * i] - radar_pos[2 * i], est[2 * i + 1] - radar_pos[2 * i + 1]) / diag)
+                          : 0.0f;
+    }
+    for (int k = 0; k < f; k++) {
+        *o++ = (float)(fire_pos[2 * k] / diag);
+        *o++ = (float)(fire_pos[2 * k + 1] / diag);
+        *o++ = (float)(fire_reload[k] / KD[KD_RELOAD_S]);
+    }
+    *o++ = (float)(bomber[0] / diag);
+    *o++ = (float)(bomber[1] / diag);
+    for (int q = 0; q < 4; q++) *o++ = (float)(S[S_PHASE] == q);
+    *o++ = (float)S[S_POINT_SAFE];
+    *o++ = min1((double)S[S_SAFE_STREAK] / KD[KD_SAFE_TIME]);
+    *o = min1((double)S[S_T] / (double)KI[KI_MAX_CYCLES]);
+}
+
+/* a batch of envs (envs.escort.vec_env): `tables` holds their tables' addresses; ret[i] = escort_step(env i, phase) */
+void escort_step_batch(const i64 *tables, i64 n_envs, int phase, i64 *ret) {
+    for (i64 i = 0; i < n_envs; i++) ret[i] = escort_step((const i64 *)(intptr_t)tables[i], phase);
+}
+
+/* the states of a batch of envs, one row of `dim` floats each */
+void escort_state_batch(const i64 *tables, i64 n_envs, i64 dim, float *out) {
+    for (i64 i = 0; i < n_envs; i++) escort_state((const i64 *)(intptr_t)tables[i], out + i * dim);
+}
 """
 
 
@@ -913,6 +982,12 @@ def load_library() -> ctypes.CDLL | None:
             continue
         lib.escort_step.restype = ctypes.c_int
         lib.escort_step.argtypes = [ctypes.c_void_p, ctypes.c_int]
+        lib.escort_state.restype = None
+        lib.escort_state.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+        lib.escort_step_batch.restype = None
+        lib.escort_step_batch.argtypes = [ctypes.c_void_p, ctypes.c_int64, ctypes.c_int, ctypes.c_void_p]
+        lib.escort_state_batch.restype = None
+        lib.escort_state_batch.argtypes = [ctypes.c_void_p, ctypes.c_int64, ctypes.c_int64, ctypes.c_void_p]
         _LIBRARY = lib
         return lib
     _ERROR = "; ".join(errors)
@@ -997,13 +1072,15 @@ class FastStep:
         kd.update(COV_R=radius, COV_R2=radius**2, COV_BIG=big, COV_BB=np.square(big), COV_SBIG=np.maximum(big, 1e-12))
         kd.update(COV_DISC=np.pi * radius**2, COV_PI_BB_DISC=np.pi * np.square(big) / (np.pi * radius**2))
         kd.update(TABLE_X0=env._table_db[0], TABLE_STEP=(env._table_db[-1] - env._table_db[0]) / (env._table_db.size - 1))
+        kd.update(DIAG=env._map_diag, TOP_SPEED=env._speeds[-1], JAM_POWER_MAX=env._jam_power_max)
+        kd.update(BAND_CAPS_F=cfg.captures_for_band)
         ki = dict.fromkeys(_KI, 0)
         ki.update(N=n, R=r, F=f, K=k, NSLOTS=env.n_slots, OBS_DIM=env.obs_dim, TAIL=env._tail, NACT=env.nvec.size)
         ki.update(MASK_W=int(env._offsets[-1]), HAS_RECON=int(env.has_recon), HAS_JAM=int(env.has_jam))
         ki.update(PAPER=int(env.variant == "paper"), COL_SCAN=env._col_scan, COL_JAM=env._col_jam)
         ki.update(OFF_JAM=int(env._offsets[env._col_jam]) if env.has_jam else 0, SMOOTH=int(cfg.smooth_gain))
         ki.update(CONFIRM=cfg.track_confirm_looks, BAND_CAPS=cfg.captures_for_band, MAX_CYCLES=env.max_cycles)
-        ki.update(LEVEL_RECON=int(env.level == "recon"), TABLE_LEN=env._table_db.size)
+        ki.update(LEVEL_RECON=int(env.level == "recon"), TABLE_LEN=env._table_db.size, STATE_DIM=env.state_dim)
         self.kd = np.array([kd[name] for name in _KD], dtype=np.float64)
         self.ki = np.array([ki[name] for name in _KI], dtype=np.int64)
         self.s = np.zeros(len(_S), dtype=np.int64)
@@ -1122,6 +1199,50 @@ class FastStep:
                 setattr(env, name, buf)
         self._adopt_ranking()
 
+    def share(self, act: np.ndarray, obs: np.ndarray, mask: np.ndarray, s: np.ndarray, sd: np.ndarray) -> None:
+        """Use the given arrays as this step's actions, observations, masks, scalars and float scalars: views of the
+        batch arrays of :class:`envs.escort.vec_env.EscortVecEnv`, which steps many envs in one C call.
+
+        :param act: ``(n, len(nvec))`` int64
+        :param obs: ``(n, obs_dim)`` float32
+        :param mask: ``(n, sum(nvec))`` int8
+        :param s: the int scalars (``len(_S)``, int64)
+        :param sd: the float scalars (``len(_SD)``, float64)
+        :raises RuntimeError: after the first ``reset`` (the address table is built then)
+        """
+        if self._table is not None:
+            raise RuntimeError("FastStep.share() must be called before the env's first reset")
+        for name, new in (("act", act), ("obs", obs), ("mask", mask), ("s", s), ("sd", sd)):
+            old = getattr(self, name)
+            if new.shape != old.shape or new.dtype != old.dtype or not new.flags.c_contiguous:
+                raise ValueError(f"{name}: need a C-contiguous {old.dtype} array of shape {old.shape}")
+            new[...] = old
+            setattr(self, name, new)
+
+    @property
+    def table_address(self) -> int:
+        """The address of the table ``P`` that the C functions take (valid after the env's first ``reset``)."""
+        if self._table is None:
+            raise RuntimeError("the table is built by the env's first reset")
+        return int(self._table.ctypes.data)
+
+    def draw(self) -> None:
+        """The step's uniforms, from the env's own generator (before C phase 0)."""
+        self._env.np_random.random(out=self.u)
+
+    def draw_noise(self, e: int) -> None:
+        """The ``e`` bearing noises of the step's captures, from the env's own generator (before C phase 1).
+
+        :param e: the number of captures (C phase 0's return value)
+        """
+        self.noise[:e] = self._env.np_random.normal(0.0, self._env._bearing_noise, e)
+
+    def finish_ranking(self) -> None:
+        """When C phase 1 returned 1 (a radar joins the threat ranking): the ranking in numpy, then C phase 2."""
+        self._env._update_ranking()
+        self.adopt()
+        self._fn(self._arg, 2)
+
     def step(self, act: np.ndarray) -> tuple[float, bool, bool]:
         """The step after the action checks: draws, C calls, the ranking update if any, the scalars back to the env.
 
@@ -1140,6 +1261,14 @@ class FastStep:
             env._update_ranking()
             self.adopt()
             fn(arg, 2)
+        return self.sync()
+
+    def sync(self) -> tuple[float, bool, bool]:
+        """Copy the scalars of the last step from C's arrays back to the env (``t``, ``point_safe``, ...).
+
+        :return: the team reward, terminated, truncated of the last step
+        """
+        env = self._env
         (
             env.t,
             point_safe,

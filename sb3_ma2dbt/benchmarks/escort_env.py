@@ -2,10 +2,13 @@
 
 Speed: team-steps per second of ``env.step`` with random actions (drawn before the clock
 starts), on one core: the ParallelEnv alone over 1, 3, 6 and 12 UAVs, with the numpy step
-(``fast=False``) and with the compiled step (``fast=True``, :mod:`envs.escort.fast_step`), and 16
+(``fast=False``) and with the compiled step (``fast=True``, :mod:`envs.escort.fast_step`), 16
 copies of the team view (``gymnasium.make("EscortEnv-v0")``, the default: compiled) in SB3's
-``DummyVecEnv`` (team-steps = 16 x vec steps). Median of the repeats, with min and max. Goal
-(issue 4): >= 5,000 team-steps/s for one 6-UAV env (the compiled step; the verdict uses it).
+``DummyVecEnv`` (team-steps = 16 x vec steps), and :class:`envs.escort.EscortVecEnv` (the batched
+VecEnv, one C call for all copies) with 1, 8 and 16 copies, without and with ``info["state"]``.
+Median of the repeats, with min and max. Goals: >= 5,000 team-steps/s for one 6-UAV env (issue 4,
+the compiled step); 16 copies of ``EscortVecEnv`` >= 2x the team-steps/s of one bare 6-UAV
+ParallelEnv (issue 13), both measured in the same run.
 
 Scripted policy: :class:`envs.escort.ScriptedPolicy` on ``--seeds`` evaluation seeds (from
 ``--first-seed``, never used to tune it), every metric's mean, standard deviation and 95%
@@ -94,6 +97,37 @@ def time_vec(n_envs: int, steps: int, repeats: int, seed: int = 0) -> tuple[floa
     return statistics.median(rates), min(rates), max(rates)
 
 
+def time_escort_vec(
+    n_envs: int, steps: int, repeats: int, seed: int = 0, with_state: bool = False
+) -> tuple[float, float, float]:
+    """Team-steps per second of :class:`envs.escort.EscortVecEnv` (6 UAVs, the compiled step) with random actions.
+
+    :param n_envs: number of env copies
+    :param steps: vec steps per timed repeat
+    :param repeats: timed repeats (after one warm-up)
+    :param seed: seed of the envs and of the actions
+    :param with_state: build ``info["state"]`` every step
+    :return: median, min and max team-steps per second (``n_envs`` per vec step)
+    """
+    from envs.escort import EscortVecEnv
+
+    vec = EscortVecEnv(n_envs, seed=seed, with_state=with_state)
+    vec.reset()
+    nvec = vec.action_space.nvec
+    rng = np.random.default_rng(seed)
+    rates = []
+    for r in range(repeats + 1):
+        actions = rng.integers(0, nvec, size=(steps, n_envs, len(nvec)))
+        start = time.perf_counter()
+        for t in range(steps):
+            vec.step(actions[t])
+        elapsed = time.perf_counter() - start
+        if r:
+            rates.append(n_envs * steps / elapsed)
+    vec.close()
+    return statistics.median(rates), min(rates), max(rates)
+
+
 def scripted_metrics(seeds: list[int]) -> dict[str, list[float]]:
     """Episode metrics of the scripted policy on each seed.
 
@@ -157,7 +191,8 @@ def main(argv: list[str] | None = None) -> str:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--steps", type=int, default=3000, help="steps per timed repeat (one env)")
     parser.add_argument("--repeats", type=int, default=5)
-    parser.add_argument("--vec-steps", type=int, default=300, help="vec steps per timed repeat (16 envs)")
+    parser.add_argument("--vec-steps", type=int, default=300, help="vec steps per timed repeat (16 envs, DummyVecEnv)")
+    parser.add_argument("--batched-steps", type=int, default=19_200, help="team-steps per timed repeat (EscortVecEnv)")
     parser.add_argument("--seeds", type=int, default=100, help="evaluation seeds of the scripted policy (0: skip)")
     parser.add_argument("--first-seed", type=int, default=10_000)
     parser.add_argument("--out", default="docs/results/escort_env.md")
@@ -166,19 +201,36 @@ def main(argv: list[str] | None = None) -> str:
 
     load_before = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     op_us = small_op_microseconds()
-    speed_rows = []
+    timings: list[tuple[str, int, tuple[float, float, float]]] = []  # (label, copies, (median, min, max))
+
+    def record(label: str, copies: int, result: tuple[float, float, float]) -> float:
+        timings.append((label, copies, result))
+        print(f"| {label} | {copies} | {result[0]:,.0f} | {result[1]:,.0f} | {result[2]:,.0f} |", flush=True)
+        return result[0]
+
     six = 0.0
     for fast, step_name in ((False, "numpy"), (True, "compiled")):
         for n in (1, 3, 6, 12):
-            med, lo, hi = time_parallel(n, args.steps, args.repeats, fast=fast)
-            six = med if n == 6 and fast else six
             label = f"ParallelEnv, {step_name} step, {n} UAV{'s' if n > 1 else ''}"
-            speed_rows.append(f"| {label} | 1 | {med:,.0f} | {lo:,.0f} | {hi:,.0f} |")
-            print(speed_rows[-1], flush=True)
-    med, lo, hi = time_vec(16, args.vec_steps, args.repeats)
+            med = record(label, 1, time_parallel(n, args.steps, args.repeats, fast=fast))
+            six = med if n == 6 and fast else six
     label = "`EscortEnv-v0` team view in DummyVecEnv (default step: compiled), 6 UAVs"
-    speed_rows.append(f"| {label} | 16 | {med:,.0f} | {lo:,.0f} | {hi:,.0f} |")
-    print(speed_rows[-1], flush=True)
+    dummy = record(label, 16, time_vec(16, args.vec_steps, args.repeats))
+    batched = {}
+    for with_state in (False, True):
+        for n_envs in (1, 8, 16):
+            steps = args.batched_steps // n_envs  # the same team-steps per repeat for every size
+            extra = ", with state" if with_state else ""
+            label = f"`EscortVecEnv` (compiled, batched C calls), 6 UAVs{extra}"
+            batched[n_envs, with_state] = record(
+                label, n_envs, time_escort_vec(n_envs, steps, args.repeats, with_state=with_state)
+            )
+    # The bare env once more, after the VecEnv rows: how much the machine drifted during the run.
+    record("ParallelEnv, compiled step, 6 UAVs (again, last)", 1, time_parallel(6, args.steps, args.repeats, fast=True))
+    speed_rows = [
+        f"| {label} | {copies} | {med:,.0f} | {lo:,.0f} | {hi:,.0f} | {med / six:.2f} |"
+        for label, copies, (med, lo, hi) in timings
+    ]
     load_after = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"numpy small-op cost {op_us:.2f} us; 1-min load average {load_before:.1f} before, {load_after:.1f} after")
 
@@ -207,6 +259,13 @@ own scenario, a different scale.
 
 {table}
 """
+    ratio = batched[16, False] / six
+    ratio_state = batched[16, True] / six
+    vec_verdict = (
+        f"{'The goal is met' if ratio >= 2 else '**The goal is not met here**'}: 16 copies of `EscortVecEnv` give "
+        f"{batched[16, False]:,.0f} team-steps/s, {ratio:.2f}x one bare 6-UAV ParallelEnv ({six:,.0f}), "
+        f'{ratio_state:.2f}x with `info["state"]`, against {dummy / six:.2f}x for the DummyVecEnv of team views.'
+    )
     if six >= 5000:
         verdict = f"The goal is met: {six:,.0f} team-steps/s for one 6-UAV env with the compiled step."
     else:
@@ -222,11 +281,13 @@ Command: `{command.strip()}`
 ## Speed (random actions, one core)
 
 Team-steps per second of `step` (one team-step = one joint action of all UAVs), median of
-{args.repeats} repeats of {args.steps} steps (one env) or {args.vec_steps} vec steps (16 envs), after a warm-up.
-Goal: >= 5,000 team-steps/s for one 6-UAV env.
+{args.repeats} repeats of {args.steps} steps (one env), {args.vec_steps} vec steps (16 envs in DummyVecEnv) or
+{args.batched_steps:,} team-steps (`EscortVecEnv`, `n_envs` per vec step), after a warm-up; the last column divides by
+the first row of the bare compiled 6-UAV env. Goals: >= 5,000 team-steps/s for one 6-UAV env (issue 4); 16 copies of
+`EscortVecEnv` >= 2x one bare 6-UAV env (issue 13).
 
-| env | copies | team-steps/s (median) | min | max |
-|---|---|---|---|---|
+| env | copies | team-steps/s (median) | min | max | / bare 6-UAV env |
+|---|---|---|---|---|---|
 {chr(10).join(speed_rows)}
 
 Yardsticks of the moment: one tiny numpy operation (`a * 2.0`, 7 x 8) cost {op_us:.2f} us; the 1-minute
@@ -236,6 +297,12 @@ jammers, no Python loop over pairs), so its rate scales with that cost; the comp
 (`envs/escort/fast_step.py`: the action checks and random draws in Python, the rest in two C calls,
 the same trajectories) is bound by Python's per-step overhead instead.
 {verdict}
+
+`EscortVecEnv` (`envs/escort/vec_env.py`) steps all its copies with two C calls per vec step (phase 0 of every
+copy, then the rest of every copy's step); Python keeps what must follow each copy's own random stream (one
+uniform draw per copy, the bearing noises of the copies that captured something, the rare threat-ranking update)
+and builds the batch outputs from arrays the C code writes in place; the state comes from C too.
+{vec_verdict}
 {scripted}
 ## Machine
 

@@ -14,7 +14,7 @@ from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.utils import FloatSchedule, explained_variance, obs_as_tensor, polyak_update
-from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor
 
 from sb3_ma2dbt.ma2dbt.baselines import CriticOutputs, get_baseline, td_lambda_targets
 from sb3_ma2dbt.common.buffers import TeamRolloutBuffer
@@ -136,6 +136,11 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
                     "Did you `import envs` (done by `import sb3_ma2dbt`) or misspell the id?"
                 )
             policy, env = "MlpPolicy", policy
+        if isinstance(env, str) and env == "EscortEnv-v0":
+            # The batched escort VecEnv: the same trajectories as gym.make's team view, several times faster.
+            from envs.escort import EscortVecEnv
+
+            env = VecMonitor(EscortVecEnv(1))
         if env is None and _init_setup_model:
             name = type(self).__name__
             raise ValueError(f"{name} needs an env: {name}('EscortEnv-v0') or {name}('MlpPolicy', env).")
@@ -230,6 +235,8 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         self.critic_optimizer: th.optim.Optimizer | None = None
         if not self.uses_critic:
             return
+        if self.env is not None and self.env.has_attr("with_state"):
+            self.env.set_attr("with_state", True)  # EscortVecEnv builds info["state"] only when asked
         if self.state_dim is None:  # a new model (a loaded one keeps its saved state_dim / state_source)
             self.state_source, self.state_dim = self._find_state(self.env)
             if self.state_source == "obs" and self.verbose >= 1:
