@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from envs.escort import EscortEnv, fast_step, parallel_env
-from sb3_ma2dbt.common import native
+from envs import native
 
 needs_compiler = pytest.mark.skipif(fast_step.load_library() is None, reason="no C compiler: the compiled step is unavailable")
 

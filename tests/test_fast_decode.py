@@ -14,7 +14,7 @@ from torch import nn
 
 from sb3_ma2dbt.common import fast_decode
 from sb3_ma2dbt.common.fast_decode import FastDecision, load_library
-from sb3_ma2dbt.common.native import build
+from envs.native import build
 from sb3_ma2dbt.ma2dbt.policies import TeamTransformerPolicy
 
 pytestmark = pytest.mark.skipif(load_library() is None, reason="no C compiler: the compiled path is unavailable")

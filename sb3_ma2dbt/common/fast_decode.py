@@ -71,9 +71,9 @@ import torch as th
 import torch.nn.functional as F
 from torch import nn
 
-from sb3_ma2dbt.common.native import build as _build_source
-from sb3_ma2dbt.common.native import cache_dir as _cache_dir
-from sb3_ma2dbt.common.native import compiler as _compiler  # noqa: F401 - kept under its old name
+from envs.native import build as _build_source
+from envs.native import cache_dir as _cache_dir
+from envs.native import compiler as _compiler  # noqa: F401 - kept under its old name
 from sb3_ma2dbt.common.transformer import Block
 
 if TYPE_CHECKING:
