@@ -22,7 +22,7 @@ Policies, several at once:
 * ``--zip P [Q …]`` — zips by path; the algorithm is read from the zip, and with ``--algo`` each zip must
   come from the named algorithm (one for all zips, or one per zip);
 * ``--scripted`` — the escort env's scripted policy (:class:`envs.escort.ScriptedPolicy`), driven on the
-  ParallelEnv inside the same team view.
+  ParallelEnv inside the same team view, with the env kwargs the other rows share (else ``--env-kwargs``).
 
 A zip saved by another algorithm than the one named, a file that is no model zip, a folder without the run,
 or a model whose spaces do not match the env is one line ``sb3-ma2dbt-evaluate: error: …`` and exit status 1.
@@ -495,7 +495,11 @@ def _policies(args: argparse.Namespace, cli_kwargs: dict[str, Any]) -> list[tupl
     if args.scripted:
         if args.env != "EscortEnv-v0":
             raise ZooInputError(f"--scripted: the scripted policy exists for EscortEnv-v0 only, not {args.env}")
-        rows.append((PolicyResult("scripted", "scripted", None, dict(cli_kwargs)), ScriptedActor()))
+        # The scripted policy plays on the env the runs were evaluated on when they agree (their configs'
+        # env kwargs, e.g. max_cycles), else on --env-kwargs alone.
+        shared = {json.dumps(r.env_kwargs, sort_keys=True, default=str): r.env_kwargs for r, _ in rows}
+        scripted_kwargs = dict(next(iter(shared.values()))) if len(shared) == 1 else dict(cli_kwargs)
+        rows.append((PolicyResult("scripted", "scripted", None, scripted_kwargs), ScriptedActor()))
     if not rows:
         raise ZooInputError("nothing to evaluate: pass --algo (runs in -f), --zip PATH ... or --scripted")
     return rows

@@ -399,6 +399,17 @@ def test_every_algorithm_trains_and_is_evaluated_on_the_escort_env(tmp_path: Pat
     for row in rows[:-1]:
         assert row["env_kwargs"] == {"max_cycles": 20} and row["summary"]["length"]["mean"] == 20
         assert "located_radars" in row["summary"] and "success" in row["summary"]
+    assert rows[-1]["env_kwargs"] == {"max_cycles": 20}  # the scripted row plays on the runs' env
+
+
+def test_the_scripted_row_plays_on_the_env_kwargs_the_runs_share(tmp_path: Path) -> None:
+    folder = tmp_path / "logs"
+    _train("ma2dbt", folder, "--eval-freq", "-1", "--env-kwargs", "max_cycles:12", env="EscortEnv-v0")
+    out = tmp_path / "escort"
+    evaluate.main(["--env", "EscortEnv-v0", "--algo", "ma2dbt", "-f", str(folder), "--scripted", "-n", "1", "-o", str(out)])
+    rows = json.loads(out.with_suffix(".json").read_text())["rows"]
+    assert [r["env_kwargs"] for r in rows] == [{"max_cycles": 12}, {"max_cycles": 12}]
+    assert rows[1]["summary"]["length"]["mean"] <= 12
 
 
 # ---------------------------------------------------------------------------------------------- record_video
