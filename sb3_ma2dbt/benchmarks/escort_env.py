@@ -25,6 +25,7 @@ import statistics
 import subprocess
 import sys
 import time
+from typing import Any
 
 import numpy as np
 import torch
@@ -81,8 +82,20 @@ def time_vec(n_envs: int, steps: int, repeats: int, seed: int = 0) -> tuple[floa
 
     vec = DummyVecEnv([lambda: gymnasium.make("EscortEnv-v0") for _ in range(n_envs)])
     vec.seed(seed)
+    return _time_vec(vec, steps, repeats, seed)
+
+
+def _time_vec(vec: Any, steps: int, repeats: int, seed: int) -> tuple[float, float, float]:
+    """Team-steps per second of ``vec.step`` with random actions (drawn before the clock starts); closes ``vec``.
+
+    :param vec: a VecEnv of team views (seeded)
+    :param steps: vec steps per timed repeat
+    :param repeats: timed repeats (after one warm-up)
+    :param seed: seed of the actions
+    :return: median, min and max team-steps per second (``num_envs`` per vec step)
+    """
     vec.reset()
-    nvec = vec.action_space.nvec
+    nvec, n_envs = vec.action_space.nvec, vec.num_envs
     rng = np.random.default_rng(seed)
     rates = []
     for r in range(repeats + 1):
@@ -91,7 +104,7 @@ def time_vec(n_envs: int, steps: int, repeats: int, seed: int = 0) -> tuple[floa
         for t in range(steps):
             vec.step(actions[t])
         elapsed = time.perf_counter() - start
-        if r:
+        if r:  # the first pass warms up
             rates.append(n_envs * steps / elapsed)
     vec.close()
     return statistics.median(rates), min(rates), max(rates)
@@ -111,21 +124,7 @@ def time_escort_vec(
     """
     from envs.escort import EscortVecEnv
 
-    vec = EscortVecEnv(n_envs, seed=seed, with_state=with_state)
-    vec.reset()
-    nvec = vec.action_space.nvec
-    rng = np.random.default_rng(seed)
-    rates = []
-    for r in range(repeats + 1):
-        actions = rng.integers(0, nvec, size=(steps, n_envs, len(nvec)))
-        start = time.perf_counter()
-        for t in range(steps):
-            vec.step(actions[t])
-        elapsed = time.perf_counter() - start
-        if r:
-            rates.append(n_envs * steps / elapsed)
-    vec.close()
-    return statistics.median(rates), min(rates), max(rates)
+    return _time_vec(EscortVecEnv(n_envs, seed=seed, with_state=with_state), steps, repeats, seed)
 
 
 def scripted_metrics(seeds: list[int]) -> dict[str, list[float]]:
