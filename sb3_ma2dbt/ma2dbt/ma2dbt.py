@@ -458,6 +458,10 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         entropy_losses, pg_losses, value_losses, clip_fractions, approx_kl_divs = [], [], [], [], []
         critic_losses: list[float] = []
         advantages_all = self.rollout_buffer.token_advantages
+        value_norm = self.policy.value_norm if self.policy.use_value_norm else None
+        if value_norm is not None:
+            # The statistics include this rollout's targets before the value head learns them (MAPPO's order).
+            value_norm.update(self.rollout_buffer.returns)
         continue_training = True
         loss = th.zeros(())
         for epoch in range(self.n_epochs):
@@ -474,11 +478,14 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
                 policy_loss_2 = advantages * th.clamp(ratio, 1 - clip_range, 1 + clip_range)
                 policy_loss = -th.min(policy_loss_1, policy_loss_2).mean()
 
+                # With value normalisation the head predicts standardised values: targets and old values follow.
+                returns = data.returns if value_norm is None else value_norm.normalize(data.returns)
+                old_values = data.old_values if value_norm is None else value_norm.normalize(data.old_values)
                 if clip_range_vf is None:
                     values_pred = values
                 else:
-                    values_pred = data.old_values + th.clamp(values - data.old_values, -clip_range_vf, clip_range_vf)
-                value_loss = self._value_loss(data.returns, values_pred)
+                    values_pred = old_values + th.clamp(values - old_values, -clip_range_vf, clip_range_vf)
+                value_loss = self._value_loss(returns, values_pred)
                 entropy_loss = -th.mean(entropy)
                 loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss
 
@@ -518,6 +525,9 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         self.logger.record("train/clip_range", clip_range)
         self.logger.record("train/advantage_mean", float(np.mean(advantages_all)))
         self.logger.record("train/advantage_std", float(np.std(advantages_all)))
+        if value_norm is not None:
+            self.logger.record("train/value_norm_mean", float(value_norm.running_mean))
+            self.logger.record("train/value_norm_std", float(value_norm.running_var.sqrt()))
         if critic_losses:
             self.logger.record("train/critic_loss", float(np.mean(critic_losses)))
             self.logger.record("train/q_explained_variance", float(self._q_explained_variance))

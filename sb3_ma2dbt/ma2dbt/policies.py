@@ -35,6 +35,7 @@ from torch import nn
 from sb3_ma2dbt.common.fast_decode import FastDecision
 from sb3_ma2dbt.common.team_policies import predict_team, team_spaces
 from sb3_ma2dbt.common.transformer import Decoder, Encoder, TransformerConfig
+from sb3_ma2dbt.common.value_norm import ValueNorm
 
 __all__ = ["DECISION_ORDERS", "MlpPolicy", "TeamTransformerPolicy"]
 
@@ -62,6 +63,10 @@ class TeamTransformerPolicy(ActorCriticPolicy):
     :param optimizer_class: the optimizer
     :param optimizer_kwargs: its keyword arguments
     :param use_sde: must be False (SB3 passes it)
+    :param value_norm: the value head predicts standardised values, mapped to return units by running statistics
+        of the value targets (MAPPO's value normalisation, :class:`~sb3_ma2dbt.common.value_norm.ValueNorm`): every
+        value this policy returns is in return units except those of :meth:`evaluate_actions`, which the loss
+        compares with standardised targets
     :param fast_decode: decide with the compiled inference path of :mod:`sb3_ma2dbt.common.fast_decode` where it
         can run (CPU, no active dropout, a C compiler available); same distribution as the torch path, 20–45x faster
         at batch 1 (``docs/results/decision_time.md``)
@@ -84,6 +89,7 @@ class TeamTransformerPolicy(ActorCriticPolicy):
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
         use_sde: bool = False,
+        value_norm: bool = False,
         fast_decode: bool = True,
     ) -> None:
         if use_sde:
@@ -97,6 +103,7 @@ class TeamTransformerPolicy(ActorCriticPolicy):
         self.decision_order, self.split_actions, self.dropout = decision_order, bool(split_actions), dropout
         self.transformer_kwargs = dict(transformer_kwargs or {})
         self.fast_decode = bool(fast_decode)
+        self.use_value_norm = bool(value_norm)
         self._fast_decision = FastDecision()
         super().__init__(
             observation_space,
@@ -186,6 +193,8 @@ class TeamTransformerPolicy(ActorCriticPolicy):
         self.rep_proj = nn.Linear(d_model, d_model)
         self.decoder = Decoder(cfg)
         self.action_head = nn.Linear(d_model, self.n_options)  # rows of type j: one head per sub-action type
+        if self.use_value_norm:  # only then: zips saved without it keep loading
+            self.value_norm = ValueNorm()
         nn.init.normal_(self.agent_embed, std=0.02)
         nn.init.normal_(self.token_pos_embed, std=0.02)
         if self.ortho_init:
@@ -212,6 +221,7 @@ class TeamTransformerPolicy(ActorCriticPolicy):
             split_actions=self.split_actions,
             dropout=self.dropout,
             transformer_kwargs=self.transformer_kwargs,
+            value_norm=self.use_value_norm,
             fast_decode=self.fast_decode,
         )
         return data
@@ -226,6 +236,14 @@ class TeamTransformerPolicy(ActorCriticPolicy):
         x = self.obs_embed(obs.float()) + self.agent_embed  # (B, n, d_model)
         rep = self.encoder(x)  # (B, n, d_model)
         return rep, self.value_head(rep).squeeze(-1)
+
+    def denormalize_values(self, values: th.Tensor) -> th.Tensor:
+        """The value head's output in return units (the identity without value normalisation).
+
+        :param values: the value head's output
+        :return: values in return units
+        """
+        return self.value_norm.denormalize(values) if self.use_value_norm else values
 
     def _token_memory(self, rep: th.Tensor) -> th.Tensor | None:
         """The encoder row of each token's agent ``(B, L, d_model)`` where the decoder needs it (MAT cross-attention)."""
@@ -295,7 +313,8 @@ class TeamTransformerPolicy(ActorCriticPolicy):
         :param obs: ``(B, n, obs_dim)``
         :param actions: ``(B, n * d)`` flat env actions
         :param action_masks: ``(B, n * sum(nvec_agent))`` or None
-        :return: values ``(B, n)``, log_prob ``(B, L)``, entropy ``(B, L)`` (decision order)
+        :return: values ``(B, n)`` (standardised with ``value_norm``), log_prob ``(B, L)``, entropy ``(B, L)``
+            (decision order)
         """
         values, tokens, log_p = self._teacher_forced(obs, actions, action_masks)
         log_prob = th.gather(log_p, 2, tokens.unsqueeze(-1)).squeeze(-1)
@@ -315,7 +334,7 @@ class TeamTransformerPolicy(ActorCriticPolicy):
         """
         values, tokens, log_p = self._teacher_forced(obs, actions, action_masks)
         probs = log_p.exp()
-        return values, tokens, probs * self.token_masks(action_masks, obs.shape[0])
+        return self.denormalize_values(values), tokens, probs * self.token_masks(action_masks, obs.shape[0])
 
     @th.no_grad()
     def sample(
@@ -341,7 +360,7 @@ class TeamTransformerPolicy(ActorCriticPolicy):
         if use_cache and (self.fast_decode if fast is None else fast) and not (self.training and self.dropout > 0):
             out = self._fast_decision.decide(self, obs, deterministic, action_masks)
             if out is not None:
-                return out
+                return out[0], self.denormalize_values(out[1]), out[2]
         batch = obs.shape[0]
         rep, values = self.encode(obs)
         pos = self.token_pos_embed + self.rep_proj(rep)[:, self.tok_agent]  # (B, L, d_model), fixed per decision
@@ -378,7 +397,7 @@ class TeamTransformerPolicy(ActorCriticPolicy):
             if t + 1 < self.n_tokens:
                 x = F.embedding(choice + lo, emb) + pos_t[t + 1]  # (B, 1, d_model): the next token's input
         tokens, log_prob = th.cat(choices, dim=1), th.cat(log_probs, dim=1)  # (B, L)
-        return self.tokens_to_actions(tokens), values, log_prob
+        return self.tokens_to_actions(tokens), self.denormalize_values(values), log_prob
 
     def invalidate_fast_decode(self) -> None:
         """Make the compiled path repack the parameters before its next decision.
@@ -427,8 +446,8 @@ class TeamTransformerPolicy(ActorCriticPolicy):
         return predict_team(self, observation, deterministic, action_masks, self.observation_space.shape)
 
     def predict_values(self, obs: PyTorchObs) -> th.Tensor:  # type: ignore[override]
-        """Per-agent values ``(B, n)``."""
-        return self.encode(obs)[1]  # type: ignore[arg-type]
+        """Per-agent values ``(B, n)`` in return units."""
+        return self.denormalize_values(self.encode(obs)[1])  # type: ignore[arg-type]
 
     def get_distribution(self, obs: PyTorchObs) -> Any:  # type: ignore[override]
         """Not available: the joint distribution is autoregressive; use :meth:`evaluate_actions` or :meth:`sample`."""
