@@ -1,61 +1,68 @@
-"""``python -m sb3_ma2dbt``: train MA2DBT on a registered env with a progress bar, then evaluate it.
+"""``python -m sb3_ma2dbt``: train MA2DBT with a progress bar, then show what it learned on held-out seeds.
 
-The default env is ``EscortEnv-v0`` (the paper's escort mission) when it is installed; otherwise the best
-available of ``GoTogether-v0`` and ``CoordinationGame-v0``. Prints the trained policy's return against a
-uniformly random policy over the same evaluation seeds.
+The default is the escort mission's reconnaissance level (``EscortEnv-v0``, ``level="recon"``: find and
+cross-locate the radars that cover the release point; thesis 6.3.2): MA2DBT trains on ``--n-envs`` batched
+copies, then the trained policy (sampled and deterministic), a uniformly random policy (among the allowed
+options) and the scripted policy each play one episode on the same held-out evaluation seeds (1,000,000 and
+up, never used in training), with action masks. The table shows the located radars, the success rate (every
+covering radar located) and the return, each as the mean ± std over the episodes.
+
+``--level`` picks another escort level (``jam3``, ``jam6``, ``full``); ``--env`` another registered env, where
+the trained policy's return is compared with the random policy's.
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib
 import time
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 import torch as th
 from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 
 import envs
 from sb3_ma2dbt import MA2DBT
+from sb3_ma2dbt.common.vec_evaluation import evaluate_batch, model_act, random_act
 
-PREFERRED_ENVS = ("EscortEnv-v0", "GoTogether-v0", "CoordinationGame-v0")
+ESCORT_ID = "EscortEnv-v0"
+#: First evaluation seed (training seeds are ``seed · 1000 + i``, far below).
+EVAL_SEED = 1_000_000
+#: Settings of the main job (MA2DBT's defaults otherwise); on the recon level they took MA2DBT from random's
+#: 0.6 located radars to 2-4 within 20k-60k team-steps (docs/results/escort_learning.md).
+MAIN_JOB_SETTINGS: dict[str, Any] = {"n_steps": 128, "learning_rate": 1e-3, "n_epochs": 5, "gamma": 0.995}
+#: Columns of the escort table per level: (metric key, header).
+ESCORT_COLUMNS = {
+    "recon": [("located_radars", "located radars"), ("success", "success"), ("return", "return")],
+    "jam3": [("completion", "completion"), ("jamming_efficiency", "jamming eff."), ("return", "return")],
+    "jam6": [("completion", "completion"), ("jamming_efficiency", "jamming eff."), ("return", "return")],
+    "full": [("located_radars", "located radars"), ("completion", "completion"), ("return", "return")],
+}
 
 
-def available_env() -> str:
-    """The first env of :data:`PREFERRED_ENVS` whose module imports and builds."""
-    for env_id in PREFERRED_ENVS:
-        try:
-            importlib.import_module(envs.ENV_MODULES[env_id])
-            gym.make(env_id).close()
-        except (ImportError, AttributeError):
-            continue
-        return env_id
-    raise RuntimeError(f"None of {PREFERRED_ENVS} can be built.")
+def _escort_venv(copies: int, seed: int, level: str) -> VecEnv:
+    from envs.escort import EscortVecEnv
+
+    return EscortVecEnv(copies, seed=seed, level=level)
 
 
-def evaluate(env_id: str, policy, episodes: int, seed: int) -> np.ndarray:
-    """Episode returns of ``policy(env, obs) -> action`` over seeds ``seed, seed + 1, ...``.
+def _scripted(level: str, episodes: int) -> list[dict[str, float]]:
+    from sb3_ma2dbt.evaluate import ScriptedActor, evaluate_actor
 
-    :param env_id: the gymnasium id
-    :param policy: callable ``(env, obs) -> action``
-    :param episodes: number of episodes
-    :param seed: first evaluation seed
-    :return: the returns
-    """
-    env = gym.make(env_id)
-    returns = []
-    for episode in range(episodes):
-        obs, _ = env.reset(seed=seed + episode)
-        env.action_space.seed(seed + episode)
-        total, done = 0.0, False
-        while not done:
-            obs, reward, terminated, truncated, _ = env.step(policy(env, obs))
-            total += float(reward)
-            done = terminated or truncated
-        returns.append(total)
+    env = gym.make(ESCORT_ID, level=level)
+    results = evaluate_actor(ScriptedActor(), env, [EVAL_SEED + j for j in range(episodes)])
     env.close()
-    return np.asarray(returns)
+    return [r.values for r in results]
+
+
+def _row(label: str, results: list[dict[str, float]], keys: list[tuple[str, str]]) -> str:
+    cells = []
+    for key, _ in keys:
+        values = np.array([r[key] for r in results])
+        cells.append(f"{values.mean():7.2f} ± {values.std():5.2f}")
+    return f"{label:<24}" + "".join(f"{c:>18}" for c in cells)
 
 
 class _HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
@@ -68,11 +75,12 @@ def main(argv: list[str] | None = None) -> None:
     :param argv: command-line arguments (None: ``sys.argv``)
     """
     parser = argparse.ArgumentParser(prog="python -m sb3_ma2dbt", description=__doc__, formatter_class=_HelpFormatter)
-    parser.add_argument("--env", default=None, help="registered env id; unset: the best available")
+    parser.add_argument("--env", default=ESCORT_ID, help="registered env id")
+    parser.add_argument("--level", default="recon", choices=list(ESCORT_COLUMNS), help="escort level (EscortEnv-v0)")
     parser.add_argument("--timesteps", type=int, default=20_000, help="training budget in team-steps")
-    parser.add_argument("--n-envs", type=int, default=4, help="parallel envs (DummyVecEnv)")
+    parser.add_argument("--n-envs", type=int, default=8, help="parallel training envs")
     parser.add_argument("--seed", type=int, default=0, help="training seed")
-    parser.add_argument("--eval-episodes", type=int, default=10, help="evaluation episodes (seeds 10_000, ...)")
+    parser.add_argument("--eval-episodes", type=int, default=16, help="evaluation episodes (seeds 1,000,000 and up)")
     parser.add_argument("--save", default=None, help="save the trained model to this zip")
     parser.add_argument(
         "--num-threads",
@@ -84,30 +92,45 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     if args.num_threads > 0:
         th.set_num_threads(args.num_threads)
-    env_id = args.env or available_env()
-    if env_id not in gym.registry:
-        parser.error(f"unknown env id {env_id!r}; registered by this package: {sorted(envs.ENV_MODULES)}")
+    if args.env not in gym.registry:
+        parser.error(f"unknown env id {args.env!r}; registered by this package: {sorted(envs.ENV_MODULES)}")
+    escort = args.env == ESCORT_ID
+    where = f"{args.env} (level {args.level!r})" if escort else args.env
     print(
-        f"Training MA2DBT on {env_id} for {args.timesteps} team-steps "
-        f"({args.n_envs} envs, seed {args.seed}, {th.get_num_threads()} torch threads)"
+        f"Training MA2DBT on {where} for {args.timesteps:,} team-steps "
+        f"({args.n_envs} envs, seed {args.seed}, {th.get_num_threads()} torch threads; settings {MAIN_JOB_SETTINGS})"
     )
-    venv = make_vec_env(env_id, n_envs=args.n_envs, seed=args.seed)
-    model = MA2DBT("MlpPolicy", venv, seed=args.seed, n_steps=max(1, 256 // args.n_envs), batch_size=256)
+    if escort:
+        train_env = _escort_venv(args.n_envs, args.seed * 1000, args.level)
+    else:
+        train_env = make_vec_env(args.env, n_envs=args.n_envs, seed=args.seed * 1000)
+    model = MA2DBT("MlpPolicy", VecMonitor(train_env), seed=args.seed, **MAIN_JOB_SETTINGS)
     start = time.perf_counter()
     model.learn(args.timesteps, progress_bar=True)
     elapsed = time.perf_counter() - start
     if args.save:
         model.save(args.save)
-    trained = evaluate(
-        env_id,
-        lambda env, obs: model.predict(obs, deterministic=True, action_masks=env.unwrapped.action_masks())[0],
-        args.eval_episodes,
-        10_000,
-    )
-    random = evaluate(env_id, lambda env, obs: env.action_space.sample(), args.eval_episodes, 10_000)
     print(f"trained in {elapsed:.0f} s ({args.timesteps / elapsed:.0f} team-steps/s)")
-    print(f"MA2DBT (deterministic): return {trained.mean():.3f} ± {trained.std():.3f} over {args.eval_episodes} episodes")
-    print(f"random policy:          return {random.mean():.3f} ± {random.std():.3f}")
+
+    def venv() -> VecEnv:
+        if escort:
+            return _escort_venv(args.eval_episodes, EVAL_SEED, args.level)
+        return make_vec_env(args.env, n_envs=args.eval_episodes, seed=EVAL_SEED)
+
+    probe = venv()
+    nvec, n_agents = probe.get_attr("nvec_agent")[0], probe.get_attr("n_agents")[0]
+    rows = [
+        ("MA2DBT (sampled)", evaluate_batch(model_act(model, deterministic=False), venv())),
+        ("MA2DBT (deterministic)", evaluate_batch(model_act(model, deterministic=True), venv())),
+        ("random", evaluate_batch(random_act(nvec, n_agents, seed=EVAL_SEED), probe)),
+    ]
+    if escort:
+        rows.append(("scripted", _scripted(args.level, args.eval_episodes)))
+    keys = ESCORT_COLUMNS[args.level] if escort else [("return", "return")]
+    print(f"\n{args.eval_episodes} held-out episodes (seeds {EVAL_SEED:,} ...), action masks on; mean ± std:")
+    print(f"{'policy':<24}" + "".join(f"{header:>18}" for _, header in keys))
+    for label, results in rows:
+        print(_row(label, results, keys))
 
 
 if __name__ == "__main__":

@@ -1,0 +1,432 @@
+"""``python -m sb3_ma2dbt.benchmarks.escort_learning``: MA2DBT's learning curves on the escort mission, per level.
+
+For each complexity level of the escort env (``recon``, ``jam3``, ``jam6``, ``full``: thesis 6.3.2, see
+``docs/escort_env.md``) and each training seed, MA2DBT trains for ``--budget`` team-steps on ``--n-envs``
+copies (:class:`envs.escort.EscortVecEnv`, training seeds ``seed · 1000 + i``) and is evaluated every
+``--eval-every`` team-steps on ``--eval-episodes`` episodes whose layouts come from evaluation seeds
+``1_000_000 + j``, never used in training. Evaluation uses the env's action masks and reports both the
+sampled policy (the one PPO trains) and the deterministic one (the most likely option per token). A uniformly
+random policy (among the allowed options) and the scripted policy (``envs.escort.ScriptedPolicy``) play the
+same evaluation episodes.
+
+Hyperparameters are MA2DBT's constructor defaults unless ``--hyperparams key:value ...`` overrides them (the
+page states what ran). Each (level, seed) run is a worker process with one torch thread (``--workers``) and
+writes ``<runs>/<level>/seed_<s>.json`` atomically when it finishes, so an interrupted benchmark resumes
+where it stopped; the page (``docs/results/escort_learning.md``), its PNG per level and the raw curves
+(``docs/results/escort_learning.json``) are rendered from those files (``--render-only`` re-renders them).
+
+Goals (issue 14, ≥ 3 seeds, held-out seeds): recon success ≥ 0.8 within 300k team-steps; jam3 and jam6
+completion ≥ 80% of the scripted policy's; full completion ≥ 0.35 (the thesis' MA2DBT) at ≤ 2M team-steps.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import concurrent.futures as futures
+import datetime
+import json
+import multiprocessing
+import os
+import pathlib
+import platform
+import sys
+import tempfile
+import time
+from typing import Any
+
+import numpy as np
+
+LEVELS = ("recon", "jam3", "jam6", "full")
+#: First evaluation seed; training seeds are ``seed * 1000 + i`` (i < n_envs ≤ 1000), far below it.
+EVAL_SEED = 1_000_000
+#: Every metric recorded (``EscortEnv.episode_metrics()`` keys, plus the return), with its column name.
+METRICS = {
+    "success": "success",
+    "completion": "completion",
+    "located_radars": "located radars",
+    "recon_results": "recon results",
+    "scout_efficiency": "scout efficiency",
+    "access_time": "access time (s)",
+    "jamming_efficiency": "jamming efficiency",
+    "uav_losses": "UAV losses",
+    "episode_length": "episode length",
+    "return": "return",
+}
+#: The columns shown per level (the others are in the JSON): what the level is about.
+COLUMNS = {
+    "recon": ("success", "located_radars", "recon_results", "scout_efficiency", "episode_length", "return"),
+    "jam3": ("completion", "success", "access_time", "jamming_efficiency", "uav_losses", "return"),
+    "jam6": ("completion", "success", "access_time", "jamming_efficiency", "uav_losses", "return"),
+    "full": ("completion", "success", "located_radars", "jamming_efficiency", "uav_losses", "return"),
+}
+#: The metric each level's goal is about, and the goal (``None``: relative to the scripted policy).
+GOALS: dict[str, tuple[str, float | None, int]] = {
+    "recon": ("success", 0.8, 300_000),
+    "jam3": ("completion", None, 2_000_000),
+    "jam6": ("completion", None, 2_000_000),
+    "full": ("completion", 0.35, 2_000_000),
+}
+SCRIPTED_SHARE = 0.8  # jam3 / jam6: completion ≥ 80% of the scripted policy's
+DEFAULT_OUT = pathlib.Path("docs/results/escort_learning.md")
+
+
+# ---------------------------------------------------------------------------------------------- evaluation
+def evaluate(
+    policy: Any, level: str, episodes: int, env_kwargs: dict[str, Any] | None = None, deterministic: bool = False
+) -> dict[str, list[float]]:
+    """Play one episode on each evaluation layout ``EVAL_SEED + j`` at once, with action masks.
+
+    :param policy: a model, or ``"random"`` for the uniform policy among the allowed options
+    :param level: the escort level
+    :param episodes: episodes (one copy each)
+    :param env_kwargs: further :class:`envs.escort.EscortEnv` arguments
+    :param deterministic: the model's most likely option per token instead of sampling
+    :return: metric → one value per episode (seed order)
+    """
+    from envs.escort import EscortVecEnv
+    from sb3_ma2dbt.common.vec_evaluation import evaluate_batch, model_act, random_act
+
+    venv = EscortVecEnv(episodes, seed=EVAL_SEED, level=level, **(env_kwargs or {}))
+    if policy == "random":
+        act = random_act(venv.nvec_agent, venv.n_agents, seed=EVAL_SEED)
+    else:
+        act = model_act(policy, deterministic)
+    results = evaluate_batch(act, venv)
+    venv.close()
+    return {key: [r[key] for r in results] for key in METRICS}
+
+
+def evaluate_scripted(level: str, episodes: int, env_kwargs: dict[str, Any] | None = None) -> dict[str, list[float]]:
+    """The scripted policy on the same evaluation layouts as :func:`evaluate`.
+
+    :param level: the escort level
+    :param episodes: episodes
+    :param env_kwargs: further env arguments
+    :return: metric → one value per episode
+    """
+    import gymnasium as gym
+
+    import envs  # noqa: F401  (registers the ids)
+    from sb3_ma2dbt.evaluate import ScriptedActor, evaluate_actor
+
+    env = gym.make("EscortEnv-v0", level=level, **(env_kwargs or {}))
+    episodes_run = evaluate_actor(ScriptedActor(), env, [EVAL_SEED + j for j in range(episodes)])
+    env.close()
+    return {key: [e.values[key] for e in episodes_run] for key in METRICS}
+
+
+# ---------------------------------------------------------------------------------------------- one run
+def train_run(task: dict[str, Any]) -> dict[str, Any]:
+    """Train one (level, seed) run with evaluations along the way (a worker process).
+
+    :param task: ``level``, ``seed``, ``budget``, ``eval_every``, ``eval_episodes``, ``n_envs``, ``hyperparams``,
+        ``env_kwargs``
+    :return: the run's record: its settings and one curve row per evaluation
+    """
+    import torch as th
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from envs.escort import EscortVecEnv
+    from sb3_ma2dbt import MA2DBT
+
+    th.set_num_threads(1)
+    level, seed, episodes = task["level"], int(task["seed"]), int(task["eval_episodes"])
+    env_kwargs = dict(task["env_kwargs"])
+    assert seed * 1000 + task["n_envs"] < EVAL_SEED, "training seeds must stay below the evaluation seeds"
+    venv = VecMonitor(EscortVecEnv(task["n_envs"], seed=seed * 1000, level=level, **env_kwargs))
+    model = MA2DBT("MlpPolicy", venv, seed=seed, device="cpu", **task["hyperparams"])
+    curve: list[dict[str, Any]] = []
+    start = time.perf_counter()
+
+    def point() -> None:
+        row: dict[str, Any] = {"team_steps": int(model.num_timesteps), "wall_s": time.perf_counter() - start}
+        for mode, deterministic in (("sampled", False), ("deterministic", True)):
+            th.manual_seed(EVAL_SEED)
+            values = evaluate(model, level, episodes, env_kwargs, deterministic)
+            row[mode] = {key: float(np.mean(v)) for key, v in values.items()}
+        curve.append(row)
+        shown = ", ".join(f"{key} {row['sampled'][key]:.2f}" for key in COLUMNS[level])
+        print(f"[{level} seed {seed}] {row['team_steps']:,} team-steps, {row['wall_s']:.0f} s: {shown}", flush=True)
+
+    class Every(BaseCallback):
+        def _on_step(self) -> bool:
+            if self.num_timesteps >= (len(curve)) * task["eval_every"]:
+                point()
+            return True
+
+    point()  # the untrained policy
+    model.learn(task["budget"], callback=Every())
+    if curve[-1]["team_steps"] != model.num_timesteps:
+        point()
+    return {**task, "curve": curve, "train_s": time.perf_counter() - start}
+
+
+def _write_atomic(path: pathlib.Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    with os.fdopen(fd, "w") as file:
+        file.write(text)
+    os.replace(tmp, path)
+
+
+def _run_and_store(task: dict[str, Any]) -> str:
+    record = train_run(task)
+    _write_atomic(pathlib.Path(task["path"]), json.dumps(record, indent=1))
+    return task["path"]
+
+
+# ---------------------------------------------------------------------------------------------- the page
+def t_interval(values: list[float] | np.ndarray) -> tuple[float, float]:
+    """Mean and the half-width of its 95% Student-t interval over seeds (0 for one seed).
+
+    :param values: one value per seed
+    :return: mean, half-width
+    """
+    from scipy import stats
+
+    x = np.asarray(values, dtype=np.float64)
+    if x.size < 2:
+        return float(x.mean()), 0.0
+    return float(x.mean()), float(stats.t.ppf(0.975, x.size - 1) * x.std(ddof=1) / np.sqrt(x.size))
+
+
+def _curves(records: list[dict[str, Any]], mode: str, key: str) -> tuple[np.ndarray, np.ndarray]:
+    """Team-steps and ``(seeds, points)`` values, on the evaluation points every run has."""
+    length = min(len(r["curve"]) for r in records)
+    steps = np.array([row["team_steps"] for row in records[0]["curve"][:length]])
+    values = np.array([[row[mode][key] for row in r["curve"][:length]] for r in records])
+    return steps, values
+
+
+def plot_level(level: str, records: list[dict[str, Any]], refs: dict[str, dict[str, list[float]]], path: pathlib.Path) -> None:
+    """One PNG per level: the mean over seeds and its 95% t-interval against team-steps, random and scripted.
+
+    :param level: the level
+    :param records: its runs
+    :param refs: ``random`` / ``scripted`` evaluations
+    :param path: the PNG
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    keys = [*COLUMNS[level][:3], "return"]
+    fig, axes = plt.subplots(1, len(keys), figsize=(4.2 * len(keys), 3.4))
+    for ax, key in zip(axes, keys):
+        for mode, color in (("sampled", "C0"), ("deterministic", "C2")):
+            steps, values = _curves(records, mode, key)
+            mean = values.mean(0)
+            half = np.array([t_interval(values[:, i])[1] for i in range(values.shape[1])])
+            ax.plot(steps, mean, color=color, label=f"MA2DBT ({mode})")
+            ax.fill_between(steps, mean - half, mean + half, color=color, alpha=0.2)
+        for name, color in (("random", "C7"), ("scripted", "C3")):
+            ax.axhline(float(np.mean(refs[name][key])), color=color, linestyle="--", label=name)
+        ax.set_title(f"{level}: {METRICS[key]}")
+        ax.set_xlabel("team-steps")
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def _cell(values: list[float] | np.ndarray) -> str:
+    mean, half = t_interval(values)
+    return f"{mean:.2f} ± {half:.2f}" if len(values) > 1 else f"{mean:.2f}"
+
+
+def _goal_line(level: str, finals: dict[str, list[float]], refs: dict[str, dict[str, list[float]]], budget: int) -> str:
+    key, target, goal_budget = GOALS[level]
+    mean, half = t_interval(finals[key])
+    if target is None:
+        target = SCRIPTED_SHARE * float(np.mean(refs["scripted"][key]))
+        what = f"{key} ≥ {SCRIPTED_SHARE:.0%} of the scripted policy's = {target:.2f}"
+    else:
+        what = f"{key} ≥ {target:.2f}"
+    budget_note = "" if budget <= goal_budget else f" (this run's budget {budget:,} exceeds the goal's {goal_budget:,})"
+    if mean - half >= target:
+        verdict = "**met**"
+    elif mean + half < target:
+        verdict = f"**missed** by {target - mean:.2f}"
+    else:
+        verdict = f"not decided: the interval [{mean - half:.2f}, {mean + half:.2f}] contains the goal"
+    measured = f"Measured (sampled policy) {mean:.2f} ± {half:.2f} at {budget:,}"
+    return f"Goal: {what} within {goal_budget:,} team-steps{budget_note}. {measured}: {verdict}."
+
+
+def render(
+    records: list[dict[str, Any]], refs: dict[str, dict[str, dict[str, list[float]]]], argv: list[str], out: pathlib.Path
+) -> str:
+    """The results page (and its PNGs beside ``out``).
+
+    :param records: every finished run
+    :param refs: level → ``random`` / ``scripted`` evaluations
+    :param argv: the command line that produced the runs
+    :param out: the page's path
+    :return: the page
+    """
+    import sb3_ma2dbt
+
+    levels = [lv for lv in LEVELS if any(r["level"] == lv for r in records)]
+    lines = [
+        "# MA2DBT learning the escort mission, per complexity level",
+        "",
+        "Produced by `python -m sb3_ma2dbt.benchmarks.escort_learning` "
+        f"(this page: `python -m sb3_ma2dbt.benchmarks.escort_learning {' '.join(argv)}`).",
+        "",
+        f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, no GPU; Python "
+        f"{platform.python_version()}, sb3_ma2dbt {sb3_ma2dbt.__version__}; date {datetime.date.today()}. "
+        "Each run: one worker process, one torch thread.",
+        "",
+        "Evaluation: one episode per evaluation seed (1,000,000 + j, never a training seed), action masks on; "
+        "*sampled* = the stochastic policy PPO trains, *deterministic* = the most likely option per token. "
+        "Entries: mean over training seeds ± the half-width of the 95% t-interval; each seed's value is the mean "
+        "over its evaluation episodes. Random (uniform among allowed options) and scripted play the same seeds.",
+        "",
+    ]
+    for level in levels:
+        runs = sorted((r for r in records if r["level"] == level), key=lambda r: r["seed"])
+        first = runs[0]
+        budget = min(r["curve"][-1]["team_steps"] for r in runs)
+        seeds = [r["seed"] for r in runs]
+        lines += [
+            f"## Level `{level}`",
+            "",
+            f"![{level}](escort_learning_{level}.png)",
+            "",
+            f"Training seeds {seeds}, {first['n_envs']} envs, budget {budget:,} team-steps per run, "
+            f"{first['eval_episodes']} evaluation episodes; env kwargs {first['env_kwargs']}; hyperparameters: "
+            f"MA2DBT defaults + `{first['hyperparams']}`. Training took {np.mean([r['train_s'] for r in runs]) / 60:.0f} min "
+            "per run (wall clock, evaluations included).",
+            "",
+            "| policy | team-steps | " + " | ".join(METRICS[key] for key in COLUMNS[level]) + " |",
+            "|---|---:|" + "---:|" * len(COLUMNS[level]),
+        ]
+        for mode in ("sampled", "deterministic"):
+            steps, _ = _curves(runs, mode, "success")
+            for i in sorted({0, len(steps) // 2, len(steps) - 1}):
+                cells = [_cell(_curves(runs, mode, key)[1][:, i]) for key in COLUMNS[level]]
+                lines.append(f"| MA2DBT, {mode} | {steps[i]:,} | " + " | ".join(cells) + " |")
+        for name in ("random", "scripted"):
+            cells = [f"{np.mean(refs[level][name][key]):.2f}" for key in COLUMNS[level]]
+            lines.append(f"| {name} (mean over episodes) | – | " + " | ".join(cells) + " |")
+        finals = {key: list(_curves(runs, "sampled", key)[1][:, -1]) for key in METRICS}
+        lines += ["", _goal_line(level, finals, refs[level], budget), ""]
+        plot_level(level, runs, refs[level], out.parent / f"escort_learning_{level}.png")
+    return "\n".join(lines) + "\n"
+
+
+# ---------------------------------------------------------------------------------------------- CLI
+def parse_hyperparams(items: list[str]) -> dict[str, Any]:
+    """``["key:value", ...]`` → MA2DBT keyword arguments, each value a Python literal or ``dict(...)`` of literals.
+
+    :param items: the command-line items
+    :return: the keyword arguments
+    :raises ValueError: for an item without ``:`` or a value that is not a literal
+    """
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, value = item.partition(":")
+        if not sep or not key:
+            raise ValueError(f"expected key:value, got {item!r}")
+        try:
+            tree = ast.parse(value, mode="eval").body
+            if isinstance(tree, ast.Call) and isinstance(tree.func, ast.Name) and tree.func.id == "dict" and not tree.args:
+                out[key] = {kw.arg: ast.literal_eval(kw.value) for kw in tree.keywords}
+            else:
+                out[key] = ast.literal_eval(tree)
+        except (SyntaxError, ValueError) as error:
+            raise ValueError(f"the value of {key!r} ({value!r}) is not a Python literal: {error}") from None
+    return out
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m sb3_ma2dbt.benchmarks.escort_learning",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--levels", nargs="+", default=["recon"], choices=LEVELS)
+    parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2], help="training seeds")
+    parser.add_argument("--budget", type=int, default=100_000, help="team-steps per run")
+    parser.add_argument("--eval-every", type=int, default=20_000, help="team-steps between evaluations")
+    parser.add_argument("--eval-episodes", type=int, default=16, help="evaluation episodes (seeds 1,000,000 + j)")
+    parser.add_argument("--n-envs", type=int, default=8, help="training envs per run")
+    parser.add_argument("--max-cycles", type=int, default=1000, help="episode length (the thesis' 1000)")
+    parser.add_argument("--hyperparams", nargs="*", default=[], help="MA2DBT arguments key:value (python literals)")
+    parser.add_argument("--workers", type=int, default=2, help="runs at once (one process and one thread each)")
+    parser.add_argument("--runs", default="logs/escort_learning", help="folder of the finished runs (resumable)")
+    parser.add_argument("--out", default=str(DEFAULT_OUT), help="the page (PNGs and the raw JSON beside it)")
+    parser.add_argument("--render-only", action="store_true", help="render the page from the finished runs")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Train what is missing, then write the page.
+
+    :param argv: command-line arguments (None: ``sys.argv``)
+    """
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = _parser()
+    args = parser.parse_args(argv)
+    try:
+        hyperparams = parse_hyperparams(args.hyperparams)
+    except ValueError as error:
+        parser.error(str(error))
+    env_kwargs = {"max_cycles": args.max_cycles}
+    runs = pathlib.Path(args.runs)
+    tasks = []
+    for level in args.levels:
+        for seed in args.seeds:
+            path = runs / level / f"seed_{seed}.json"
+            task = {
+                "level": level,
+                "seed": seed,
+                "budget": args.budget,
+                "eval_every": args.eval_every,
+                "eval_episodes": args.eval_episodes,
+                "n_envs": args.n_envs,
+                "hyperparams": hyperparams,
+                "env_kwargs": env_kwargs,
+                "path": str(path),
+            }
+            if path.exists():
+                done = json.loads(path.read_text())
+                same = all(done.get(k) == v for k, v in task.items() if k != "path")
+                if same:
+                    continue
+                print(f"{path}: settings differ from this command; training again")
+            tasks.append(task)
+    if tasks and not args.render_only:
+        print(f"training {len(tasks)} runs with {args.workers} workers ...", flush=True)
+        context = multiprocessing.get_context("spawn")
+        with futures.ProcessPoolExecutor(max_workers=args.workers, mp_context=context) as pool:
+            for finished in futures.as_completed([pool.submit(_run_and_store, t) for t in tasks]):
+                print("finished", finished.result(), flush=True)
+    records = []
+    for level in args.levels:
+        for seed in args.seeds:
+            path = runs / level / f"seed_{seed}.json"
+            if path.exists():
+                records.append(json.loads(path.read_text()))
+    if not records:
+        raise SystemExit("no finished runs to render")
+    refs = {}
+    for level in sorted({r["level"] for r in records}):
+        episodes, kwargs = records[0]["eval_episodes"], records[0]["env_kwargs"]
+        refs[level] = {
+            "random": evaluate("random", level, episodes, kwargs),
+            "scripted": evaluate_scripted(level, episodes, kwargs),
+        }
+    out = pathlib.Path(args.out)
+    page = render(records, refs, argv, out)
+    _write_atomic(out, page)
+    _write_atomic(out.with_suffix(".json"), json.dumps({"runs": records, "references": refs}, indent=1))
+    print(page)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,53 @@
+"""The escort learning-curve benchmark: a tiny run end to end, resuming, the page, the hyperparameter parser."""
+
+import json
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from sb3_ma2dbt.benchmarks import escort_learning as bench
+
+TINY = ["--budget", "256", "--eval-every", "128", "--eval-episodes", "2", "--n-envs", "2", "--max-cycles", "40"]
+
+
+def test_a_tiny_benchmark_runs_resumes_and_renders(tmp_path):
+    runs, out = tmp_path / "runs", tmp_path / "page.md"
+    argv = [*TINY, "--seeds", "0", "1", "--workers", "1", "--runs", str(runs), "--out", str(out), "--hyperparams"]
+    argv += ["n_steps:64", "batch_size:64", "policy_kwargs:dict(value_norm=True, d_model=16)"]
+    bench.main(argv)
+    record = json.loads((runs / "recon" / "seed_0.json").read_text())
+    assert [row["team_steps"] for row in record["curve"]] == [0, 128, 256]
+    assert record["hyperparams"]["policy_kwargs"] == {"value_norm": True, "d_model": 16}
+    page = out.read_text()
+    assert "## Level `recon`" in page and "escort_learning_recon.png" in page and "Goal: success ≥ 0.80" in page
+    assert (tmp_path / "escort_learning_recon.png").stat().st_size > 1000
+    data = json.loads(out.with_suffix(".json").read_text())
+    assert {r["seed"] for r in data["runs"]} == {0, 1} and set(data["references"]["recon"]) == {"random", "scripted"}
+    stamp = (runs / "recon" / "seed_0.json").stat().st_mtime_ns
+    bench.main(argv)  # everything finished: nothing trains again
+    assert (runs / "recon" / "seed_0.json").stat().st_mtime_ns == stamp
+
+
+def test_evaluation_seeds_are_held_out_and_repeatable():
+    first = bench.evaluate("random", "recon", 3, {"max_cycles": 30})
+    again = bench.evaluate("random", "recon", 3, {"max_cycles": 30})
+    assert first == again
+    assert bench.EVAL_SEED >= 999 * 1000 + 1000  # training seeds: seed * 1000 + i, seed < 1000, i < 1000
+
+
+def test_t_interval_matches_scipy():
+    values = [0.2, 0.5, 0.9, 0.4]
+    mean, half = bench.t_interval(values)
+    low, high = stats.t.interval(0.95, len(values) - 1, loc=np.mean(values), scale=stats.sem(values))
+    assert mean == pytest.approx(np.mean(values)) and half == pytest.approx((high - low) / 2)
+    assert bench.t_interval([0.3]) == (0.3, 0.0)
+
+
+def test_hyperparameter_parser():
+    parsed = bench.parse_hyperparams(["learning_rate:1e-3", "gamma:0.995", "policy_kwargs:dict(value_norm=True)"])
+    assert parsed == {"learning_rate": 1e-3, "gamma": 0.995, "policy_kwargs": {"value_norm": True}}
+    with pytest.raises(ValueError, match="key:value"):
+        bench.parse_hyperparams(["gamma"])
+    with pytest.raises(ValueError, match="not a Python literal"):
+        bench.parse_hyperparams(["policy_kwargs:__import__('os')"])
