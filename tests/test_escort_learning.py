@@ -19,6 +19,7 @@ def test_a_tiny_benchmark_runs_resumes_and_renders(tmp_path):
     record = json.loads((runs / "recon" / "seed_0.json").read_text())
     assert [row["team_steps"] for row in record["curve"]] == [0, 128, 256]
     assert record["hyperparams"]["policy_kwargs"] == {"value_norm": True, "d_model": 16}
+    assert (runs / "recon" / "seed_0.zip").is_file() and not list(runs.rglob(".*partial*"))
     page = out.read_text()
     assert "## Level `recon`" in page and "escort_learning_recon.png" in page and "Goal: success ≥ 0.80" in page
     assert (tmp_path / "escort_learning_recon.png").stat().st_size > 1000

@@ -11,7 +11,8 @@ same evaluation episodes.
 
 Hyperparameters are MA2DBT's constructor defaults unless ``--hyperparams key:value ...`` overrides them (the
 page states what ran). Each (level, seed) run is a worker process with one torch thread (``--workers``) and
-writes ``<runs>/<level>/seed_<s>.json`` atomically when it finishes, so an interrupted benchmark resumes
+writes its final model ``<runs>/<level>/seed_<s>.zip`` and then ``<runs>/<level>/seed_<s>.json`` atomically
+when it finishes, so an interrupted benchmark resumes
 where it stopped; the page (``docs/results/escort_learning.md``), its PNG per level and the raw curves
 (``docs/results/escort_learning.json``) are rendered from those files (``--render-only`` re-renders them).
 
@@ -160,6 +161,11 @@ def train_run(task: dict[str, Any]) -> dict[str, Any]:
     model.learn(task["budget"], callback=Every())
     if curve[-1]["team_steps"] != model.num_timesteps:
         point()
+    zip_path = pathlib.Path(task["path"]).with_suffix(".zip")
+    zip_path.parent.mkdir(parents=True, exist_ok=True)
+    partial = zip_path.with_name(f".{zip_path.stem}.partial.zip")
+    model.save(partial)
+    os.replace(partial, zip_path)  # the final policy, whole or not at all (before the JSON that marks the run done)
     return {**task, "curve": curve, "train_s": time.perf_counter() - start}
 
 
