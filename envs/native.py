@@ -1,17 +1,21 @@
 """Small C kernels built on first use: the shared builder of :mod:`sb3_ma2dbt.common.fast_decode` and
 :mod:`envs.escort.fast_step`.
 
-A kernel is C99 source held in a Python string. :func:`build` compiles it once with the system C compiler
-(``$CC``, else Python's own ``CC``, ``cc``, ``gcc`` or ``clang``) into a cache folder (:func:`cache_dir`:
-``$SB3_MA2DBT_CACHE``, else ``$XDG_CACHE_HOME/sb3_ma2dbt`` or ``~/.cache/sb3_ma2dbt``; the callers fall back to
-the temporary folder) under a name holding the hash of the source, the compiler, the flags and the platform, so two
-kernels, or two versions of one, never share a file; the caller loads it with ``ctypes``. Builds go to a temporary
+A kernel is a C99 file shipped beside its Python module as package data (``envs/escort/fast_step.c``,
+``sb3_ma2dbt/common/fast_decode.c``); :func:`source` reads it (through :mod:`importlib.resources`, so an installed
+wheel works as well as a source tree), after any generated lines the module puts before it. :func:`build` compiles
+the text once with the system C compiler (``$CC``, else Python's own ``CC``, ``cc``, ``gcc`` or ``clang``) into a
+cache folder (:func:`cache_dir`: ``$SB3_MA2DBT_CACHE``, else ``$XDG_CACHE_HOME/sb3_ma2dbt`` or
+``~/.cache/sb3_ma2dbt``; the callers fall back to the temporary folder) under a name holding the hash of the text,
+the compiler, the flags and the platform, so two kernels, or two versions of one (an edited ``.c`` file), never
+share a file; the caller loads it with ``ctypes``. Builds go to a temporary
 folder beside the target and are renamed into place, so concurrent processes may build the same kernel.
 """
 
 from __future__ import annotations
 
 import hashlib
+import importlib.resources
 import os
 import pathlib
 import shutil
@@ -20,7 +24,7 @@ import sys
 import sysconfig
 import tempfile
 
-__all__ = ["build", "cache_dir", "compiler"]
+__all__ = ["build", "cache_dir", "compiler", "source"]
 
 
 def cache_dir() -> pathlib.Path:
@@ -45,6 +49,21 @@ def compiler() -> list[str] | None:
             if shutil.which(words[0]):
                 return words
     return None
+
+
+def source(package: str, name: str, prefix: str = "") -> str:
+    """The text of the C file ``name`` shipped in ``package``, as :func:`build` takes it.
+
+    A ``#line`` directive after ``prefix`` makes the compiler's messages name the file and its own line numbers.
+
+    :param package: the package the file lies in (the calling module's ``__package__``)
+    :param name: the file's name (``fast_step.c``)
+    :param prefix: lines put before the file (the ``#define`` lines a module generates), empty by default
+    :return: ``prefix``, the ``#line`` directive, then the file's text
+    :raises OSError: when the file is missing (an install without its package data)
+    """
+    text = importlib.resources.files(package).joinpath(name).read_text(encoding="utf-8")
+    return f'{prefix}#line 1 "{name}"\n{text}'
 
 
 def build(source: str, stem: str, directory: pathlib.Path, flags: list[str]) -> pathlib.Path:

@@ -1,9 +1,10 @@
-"""A fresh install: the wheel ships zoo_configs/, envs/ stand alone, clear errors for a missing zip or extra,
+"""A fresh install: the wheel ships zoo_configs/ and the C kernels, envs/ stand alone, clear errors for a missing zip or extra,
 and constraints/oldest.txt in step with setup.cfg's lower bounds."""
 
 import configparser
 import os
 import pathlib
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -12,6 +13,7 @@ import pytest
 from packaging.requirements import Requirement
 from packaging.version import Version
 
+from envs import native
 from sb3_ma2dbt import IPPO, MA2DBT, MA2DT, MADDPG, MAPPO, MAT
 from sb3_ma2dbt.common.extras import COMMANDS, EXTRAS
 
@@ -101,20 +103,23 @@ def test_oldest_constraints_pin_every_lower_bound():
             )
 
 
-def test_the_wheel_ships_the_zoo_configs_and_the_clis_find_them(tmp_path):
+@pytest.fixture(scope="module")
+def installed_wheel(tmp_path_factory) -> tuple[pathlib.Path, pathlib.Path]:
+    """The wheel built from this tree, and the folder it is installed into alone (``pip install --target``)."""
+    tmp = tmp_path_factory.mktemp("wheel")
+    # Built from a copy without the tree's build outputs: setuptools' build/ and *.egg-info/ of an earlier build
+    # would put files in the wheel that the package data no longer names.
+    outputs = ("build", "dist", "*.egg-info", ".git", "__pycache__", ".*_cache", "logs", ".venv", ".v", ".v-*")
+    source = shutil.copytree(ROOT, tmp / "src", ignore=shutil.ignore_patterns(*outputs))
     build = subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(tmp_path / "dist"), str(ROOT)],
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(tmp / "dist"), str(source)],
         capture_output=True,
         text=True,
         timeout=600,
     )
     assert build.returncode == 0, build.stderr[-2000:]
-    (wheel,) = (tmp_path / "dist").glob("sb3_ma2dbt-*.whl")
-    names = set(zipfile.ZipFile(wheel).namelist())
-    configs = sorted(p.name for p in (ROOT / "zoo_configs").glob("*.yml"))
-    assert configs and all(f"sb3_ma2dbt/zoo_configs/{name}" in names for name in configs)
-    # Installed from the wheel alone (no source tree on the path), the zoo finds every config without -conf.
-    target = tmp_path / "site"
+    (wheel,) = (tmp / "dist").glob("sb3_ma2dbt-*.whl")
+    target = tmp / "site"
     install = subprocess.run(
         [sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target", str(target), str(wheel)],
         capture_output=True,
@@ -122,6 +127,15 @@ def test_the_wheel_ships_the_zoo_configs_and_the_clis_find_them(tmp_path):
         timeout=600,
     )
     assert install.returncode == 0, install.stderr[-2000:]
+    return wheel, target
+
+
+def test_the_wheel_ships_the_zoo_configs_and_the_clis_find_them(installed_wheel, tmp_path):
+    wheel, target = installed_wheel
+    names = set(zipfile.ZipFile(wheel).namelist())
+    configs = sorted(p.name for p in (ROOT / "zoo_configs").glob("*.yml"))
+    assert configs and all(f"sb3_ma2dbt/zoo_configs/{name}" in names for name in configs)
+    # Installed from the wheel alone (no source tree on the path), the zoo finds every config without -conf.
     code = (
         "import sb3_ma2dbt, sb3_ma2dbt.zoo as zoo\n"
         f"assert sb3_ma2dbt.__file__.startswith({str(target)!r}), sb3_ma2dbt.__file__\n"
@@ -130,6 +144,41 @@ def test_the_wheel_ships_the_zoo_configs_and_the_clis_find_them(tmp_path):
     out = _run(code, tmp_path, env={**os.environ, "PYTHONPATH": str(target)})
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.split() == [*configs, "True"]
+
+
+@pytest.mark.skipif(native.compiler() is None, reason="no C compiler")
+def test_the_wheel_ships_the_c_kernels_and_an_install_compiles_them(installed_wheel, tmp_path):
+    wheel, target = installed_wheel
+    kernels = sorted(str(p.relative_to(ROOT)) for package in ("envs", "sb3_ma2dbt") for p in (ROOT / package).rglob("*.c"))
+    assert kernels == ["envs/escort/fast_step.c", "sb3_ma2dbt/common/fast_decode.c"]
+    names = set(zipfile.ZipFile(wheel).namelist())
+    assert all(kernel in names for kernel in kernels)
+    # From the installed wheel alone, into an empty cache: both kernels build, load and run.
+    cache = tmp_path / "cache"
+    code = (
+        "import envs, numpy as np\n"
+        "from envs.escort import fast_step, parallel_env\n"
+        "from sb3_ma2dbt.common import fast_decode\n"
+        f"assert envs.__file__.startswith({str(target)!r}) and fast_decode.__file__.startswith({str(target)!r})\n"
+        "assert fast_step.load_library() is not None and fast_decode.load_library() is not None\n"
+        "env = parallel_env(fast=True)\n"
+        "env.reset(seed=0)\n"
+        "env.step({a: np.zeros(len(env.nvec), dtype=np.int64) for a in env.agents})\n"
+        "print(env.fast, env.t)\n"
+    )
+    out = _run(code, tmp_path, env={**os.environ, "PYTHONPATH": str(target), "SB3_MA2DBT_CACHE": str(cache)})
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split() == ["True", "1"]
+    # The same text as this tree's kernels (the cache file names hold its hash), so the same libraries.
+    from envs.escort import fast_step
+    from sb3_ma2dbt.common import fast_decode
+
+    built = sorted(p.name for p in cache.iterdir())
+    here = sorted(
+        native.build(module._source(), stem, tmp_path / "here", module._FLAGS).name
+        for module, stem in ((fast_step, "escort_step"), (fast_decode, "ma2dbt_decide"))
+    )
+    assert built == here
 
 
 def test_the_main_job_help_shows_its_real_name_and_defaults(capsys):
