@@ -20,6 +20,16 @@ EXACT = (
 # Float state compared to 1e-12 (libm functions and sums that numpy might order differently on other CPUs).
 CLOSE = "scan_dir _scan_u jam_power jam_effect pd_point pd_bomber estimate coverage _fix_sum _buf_pos _buf_u _nearest".split()
 SCALARS = "t point_safe safe_streak max_streak bomber_phase _all_alive _any_alive _any_jamming _reloading _at_edge".split()
+# Reward weights unlike the defaults and unlike each other, so that a term wired to the wrong weight shows.
+ODD_WEIGHTS = {
+    "reward_closing": 0.037,
+    "reward_hold": 0.0071,
+    "reward_recon": 1.9,
+    "reward_jam": 0.023,
+    "reward_safe": 0.11,
+    "reward_loss": 3.3,
+    "reward_success": 7.7,
+}
 # Each UAV leans toward one flight direction (north at the radars; south and sideways to the map's edges).
 LEAN = [2, 3, 3, 0, 3, 1]
 
@@ -144,12 +154,13 @@ def test_compiled_step_matches_numpy_with_losses(kwargs):
 
 
 @needs_compiler
-def test_compiled_step_matches_numpy_through_ranking_and_success():
+@pytest.mark.parametrize("weights", [{}, ODD_WEIGHTS], ids=["default-weights", "odd-weights"])
+def test_compiled_step_matches_numpy_through_ranking_and_success(weights):
     """The scripted policy ranks radars, jams the covering ones and releases: the full path, both implementations."""
     from envs.escort import ScriptedPolicy
 
     for seed in (1000, 1001):
-        ref, fast = parallel_env(fast=False), parallel_env(fast=True)
+        ref, fast = parallel_env(fast=False, **weights), parallel_env(fast=True, **weights)
         policy = ScriptedPolicy(ref)
         out_a, out_b = ref.reset(seed=seed), fast.reset(seed=seed)
         obs = out_a[0]
@@ -250,3 +261,20 @@ def test_state_of_a_copied_env_follows_the_copy(fast: bool):
         assert not np.array_equal(after, before)  # the UAVs moved: the copy's state changed
         uav = after[: other.n_agents * (9 + other.cfg.n_radars)].reshape(other.n_agents, -1)
         np.testing.assert_allclose(uav[:, 0:2], (other.uav_pos / other._map_diag).astype(np.float32))
+
+
+@needs_compiler
+@pytest.mark.parametrize("variant", ["paper", "reduced"])
+@pytest.mark.parametrize("level", ["full", "recon", "jam3", "jam6"])
+def test_both_steps_give_the_same_reward(level, variant):
+    """The team reward is written twice, in numpy (``EscortEnv._step_numpy``) and in C (``fast_step.c``, "metrics and
+    reward"): the compiled step hands it back without returning to Python. Pinned equal term by term (every weight
+    odd), on every level and variant, from random seeds, with UAV losses."""
+    seen = {"losses": 0, "jamming": 0, "captures": 0}
+    for seed in np.random.default_rng([12, len(level), len(variant)]).integers(0, 2**31, size=2):
+        out = _compare(400, int(seed), lean=0.8, level=level, variant=variant, max_cycles=200, uav_rcs_m2=5.0, **ODD_WEIGHTS)
+        seen = {k: seen[k] + out[k] for k in seen}
+    assert seen["losses"] > 0
+    assert (seen["jamming"] > 0) == (level != "recon")
+    if level in ("full", "recon"):
+        assert seen["captures"] > 0

@@ -810,7 +810,9 @@ class EscortEnv(ParallelEnv):
         m["uav_losses"] += n_killed
         m["success"] = int(success)
 
-        # Team reward.
+        # Team reward. fast_step.c computes it again ("metrics and reward"): the compiled step hands it back without
+        # returning to Python, and a Python reward would cost it a callback per env per step. The two are pinned
+        # equal, term by term with odd weights, by tests/test_escort_fast.py::test_both_steps_give_the_same_reward.
         nearest = np.minimum.reduce(dist_u, axis=0)
         reward += self._approach_reward(nearest, self._nearest)
         self._nearest = nearest

@@ -615,7 +615,9 @@ static void phase_finish(const i64 *P) {
     S[S_PHASE] = phase;
     S[S_SUCCESS] = success;
 
-    /* metrics and reward */
+    /* metrics and reward: the numpy step's team reward (EscortEnv._step_numpy) term by term, kept here so that a
+     * step does not return to Python for it; tests/test_escort_fast.py::test_both_steps_give_the_same_reward pins
+     * the two equal */
     double reward = 0.0;
     if (any_jam) {
         SD[SD_JAM_SUM] += pw_sum(jam_effect, r) / (double)r;
