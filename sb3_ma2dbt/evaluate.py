@@ -24,6 +24,9 @@ Policies, several at once:
 * ``--scripted`` — the escort env's scripted policy (:class:`envs.escort.ScriptedPolicy`), driven on the
   ParallelEnv inside the same team view, with the env kwargs the other rows share (else ``--env-kwargs``).
 
+The actors and the episode loop are those of :mod:`sb3_ma2dbt.common.evaluation` (re-exported here), which the
+benchmarks share.
+
 A zip saved by another algorithm than the one named, a file that is no model zip, a folder without the run,
 or a model whose spaces do not match the env is one line ``sb3-ma2dbt-evaluate: error: …`` and exit status 1.
 The table is printed and written as ``<output>.md``, ``<output>.csv`` and ``<output>.json`` (the JSON also
@@ -38,10 +41,8 @@ from __future__ import annotations
 
 import argparse
 import csv
-import inspect
 import json
 import sys
-import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -52,6 +53,7 @@ import numpy as np
 import torch as th
 from stable_baselines3.common.base_class import BaseAlgorithm
 
+from sb3_ma2dbt.common.evaluation import EpisodeResult, ModelActor, ScriptedActor, evaluate_actor
 from sb3_ma2dbt.common.extras import missing_extra
 from sb3_ma2dbt.common.save_util import as_zip_path, saved_algorithm
 from sb3_ma2dbt.info import system_info
@@ -121,85 +123,6 @@ OWN_COLUMNS = {"decision_time": "decision time (ms)", "return": "return", "lengt
 PROG = "sb3-ma2dbt-evaluate"
 
 
-# ---------------------------------------------------------------------------------------------- actors
-class ModelActor:
-    """A saved model acting on the team view (with the env's action masks when its ``predict`` takes them).
-
-    :param model: the loaded model
-    :param deterministic: most likely actions instead of sampling
-    """
-
-    def __init__(self, model: BaseAlgorithm, deterministic: bool = True) -> None:
-        self.model = model
-        self.deterministic = deterministic
-        self.takes_masks = "action_masks" in inspect.signature(model.predict).parameters
-
-    def reset(self, env: gym.Env) -> None:
-        """Start an episode (nothing to forget).
-
-        :param env: the env
-        """
-
-    def __call__(self, obs: np.ndarray, env: gym.Env) -> np.ndarray:
-        """The joint action for one team observation.
-
-        :param obs: the team observation ``(n_agents, obs_dim)``
-        :param env: the env (for its action masks)
-        :return: the flat joint action
-        """
-        base = env.unwrapped
-        kwargs: dict[str, Any] = {}
-        if self.takes_masks and getattr(base, "provides_action_masks", False):
-            kwargs["action_masks"] = base.action_masks()  # type: ignore[attr-defined]
-        action, _ = self.model.predict(obs, deterministic=self.deterministic, **kwargs)
-        return np.asarray(action)
-
-
-class ScriptedActor:
-    """The escort env's scripted policy (observation dict → action dict) on the ParallelEnv inside a team view.
-
-    The team view's rows of the live agents are exactly the ParallelEnv's observations (a dead UAV's row is
-    zero, as is its observation), and its actions are stacked back agent-major.
-    """
-
-    def __init__(self) -> None:
-        self.policy: Any = None
-
-    def reset(self, env: gym.Env) -> None:
-        """Build the policy on the env's ParallelEnv (first episode) and forget the last episode.
-
-        :param env: the team view
-        """
-        if self.policy is None:
-            try:
-                from envs.escort import ScriptedPolicy
-            except ImportError as error:
-                raise ZooInputError(f"the escort env's scripted policy does not import ({error})") from error
-            par_env = env.unwrapped.par_env  # type: ignore[attr-defined]
-            try:
-                self.policy = ScriptedPolicy(par_env)
-            except TypeError as error:
-                raise ZooInputError(f"--scripted needs EscortEnv-v0 without action wrappers ({error})") from error
-        self.policy.reset()
-
-    def __call__(self, obs: np.ndarray, env: gym.Env) -> np.ndarray:
-        """The joint action for one team observation.
-
-        :param obs: the team observation ``(n_agents, obs_dim)``
-        :param env: the team view
-        :return: the flat joint action
-        """
-        base = env.unwrapped
-        live = set(base.par_env.agents)  # type: ignore[attr-defined]
-        agents = base.possible_agents  # type: ignore[attr-defined]
-        actions = self.policy({agent: obs[i] for i, agent in enumerate(agents) if agent in live})
-        joint = np.zeros((len(agents), len(base.nvec_agent)), dtype=np.int64)  # type: ignore[attr-defined]
-        for i, agent in enumerate(agents):
-            if agent in actions:
-                joint[i] = np.asarray(actions[agent]).reshape(-1)
-        return joint.reshape(-1)
-
-
 # ---------------------------------------------------------------------------------------------- loading
 def load_model(path: str | Path, algo: str | None = None, device: str = "cpu") -> tuple[str, BaseAlgorithm]:
     """Load a zip after checking which algorithm saved it.
@@ -257,14 +180,6 @@ def check_spaces(label: str, model: BaseAlgorithm, env: gym.Env, env_id: str, en
 
 # ---------------------------------------------------------------------------------------------- episodes
 @dataclass
-class EpisodeResult:
-    """One episode: its seed, the measured columns and the env's episode metrics."""
-
-    seed: int
-    values: dict[str, float]
-
-
-@dataclass
 class PolicyResult:
     """One row: the policy, where it came from, and its episodes."""
 
@@ -291,39 +206,6 @@ class PolicyResult:
             values = np.array([e.values[key] for e in self.episodes if key in e.values], dtype=np.float64)
             out[key] = {"mean": float(values.mean()), "std": float(values.std())}
         return out
-
-
-def evaluate_actor(actor: Any, env: gym.Env, seeds: Sequence[int]) -> list[EpisodeResult]:
-    """Play one episode per seed and measure it.
-
-    :param actor: ``reset(env)`` and ``actor(obs, env) -> action``
-    :param env: the team view
-    :param seeds: the env seeds (torch and numpy are reseeded with the same value)
-    :return: one result per episode
-    """
-    results = []
-    obs, _ = env.reset(seed=int(seeds[0]))
-    actor.reset(env)
-    actor(obs, env)  # warm-up: first calls allocate (and compile the fast decoder)
-    for seed in seeds:
-        th.manual_seed(int(seed))
-        np.random.seed(int(seed))
-        obs, info = env.reset(seed=int(seed))
-        actor.reset(env)
-        total, steps, thinking = 0.0, 0, 0.0
-        done = False
-        while not done:
-            start = time.perf_counter()
-            action = actor(obs, env)
-            thinking += time.perf_counter() - start
-            obs, reward, terminated, truncated, info = env.step(action)
-            total += float(reward)
-            steps += 1
-            done = terminated or truncated
-        values = {key: float(value) for key, value in (info.get("episode_metrics") or {}).items()}
-        values.update({"decision_time": thinking / steps, "return": total, "length": float(steps)})
-        results.append(EpisodeResult(int(seed), values))
-    return results
 
 
 # ---------------------------------------------------------------------------------------------- tables

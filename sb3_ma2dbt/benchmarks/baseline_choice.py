@@ -17,20 +17,17 @@ from __future__ import annotations
 import argparse
 import pathlib
 import time
+from typing import Any
 
 import numpy as np
 import torch as th
-
-from typing import Any
-
-import gymnasium as gym
 from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_ma2dbt.benchmarks.toy_learning import evaluate, make_model, random_returns
-from sb3_ma2dbt.ma2dbt.baselines import BASELINES
-from sb3_ma2dbt.evaluate import ModelActor, evaluate_actor
+from sb3_ma2dbt.common.evaluation import Actor, ModelActor, RandomActor, episode_means, play
 from sb3_ma2dbt.info import markdown
 from sb3_ma2dbt.ma2dbt import MA2DBT
+from sb3_ma2dbt.ma2dbt.baselines import BASELINES
 
 #: MA2DBT's settings on the escort env: the paper's actor lr 1e-3, critic lr 1e-4 and minibatches of 256
 #: team-steps (zoo_configs/ma2dbt.yml), 8 env copies instead of 16 (two cores).
@@ -40,46 +37,6 @@ ESCORT_N_ENVS = 8
 ESCORT_METRICS = ("success", "located_fraction", "jamming_efficiency")
 
 
-class _RandomActor:
-    """Uniformly random joint actions (the env's action space, seeded once)."""
-
-    def __init__(self, seed: int = 12_345) -> None:
-        self.seed = seed
-        self._seeded = False
-
-    def reset(self, env: gym.Env) -> None:
-        """Seed the action space once, on the first episode.
-
-        :param env: the team view
-        """
-        if not self._seeded:
-            env.action_space.seed(self.seed)
-            self._seeded = True
-
-    def __call__(self, obs: np.ndarray, env: gym.Env) -> np.ndarray:
-        """A random joint action.
-
-        :param obs: the team observation (unused)
-        :param env: the team view
-        :return: the flat joint action
-        """
-        return env.action_space.sample()
-
-
-def _escort_scores(actor: Any, env_kwargs: dict[str, Any], episodes: int) -> dict[str, float]:
-    """Mean return and metrics of an actor over the evaluation episodes of the escort env.
-
-    :param actor: ``reset(env)`` and ``actor(obs, env) -> action``
-    :param env_kwargs: the env's kwargs
-    :param episodes: evaluation episodes (seeds 10000, 10001, ...)
-    :return: ``return`` and each of :data:`ESCORT_METRICS`, averaged over the episodes
-    """
-    env = gym.make("EscortEnv-v0", **env_kwargs)
-    results = evaluate_actor(actor, env, list(range(10_000, 10_000 + episodes)))
-    env.close()
-    return {key: float(np.mean([r.values[key] for r in results])) for key in ("return", *ESCORT_METRICS)}
-
-
 def run_escort(args: argparse.Namespace) -> None:
     """Every baseline × seed on the escort env; print the table and write the page.
 
@@ -87,6 +44,12 @@ def run_escort(args: argparse.Namespace) -> None:
     """
     env_kwargs = {"level": args.level, "max_cycles": args.max_cycles}
     keys = ("return", *ESCORT_METRICS)
+    eval_seeds = range(10_000, 10_000 + args.eval_episodes)
+
+    def scores(actor: Actor) -> dict[str, float]:
+        """The actor's mean return and metrics over the evaluation episodes."""
+        return episode_means(play(actor, "EscortEnv-v0", eval_seeds, env_kwargs), keys)
+
     rows = []
     for baseline in args.baselines:
         per_seed, seconds = [], []
@@ -96,10 +59,10 @@ def run_escort(args: argparse.Namespace) -> None:
             model = MA2DBT("MlpPolicy", venv, baseline=baseline, seed=seed, device="cpu", **ESCORT_KWARGS)
             model.learn(args.budget)
             seconds.append(time.perf_counter() - start)
-            per_seed.append(_escort_scores(ModelActor(model, deterministic=False), env_kwargs, args.eval_episodes))
+            per_seed.append(scores(ModelActor(model, deterministic=False)))
             print(f"{baseline} seed {seed}: {per_seed[-1]} ({seconds[-1]:.0f} s)", flush=True)
         rows.append((baseline, per_seed, seconds))
-    random = _escort_scores(_RandomActor(), env_kwargs, args.eval_episodes)
+    random = scores(RandomActor(12_345))
     head = " | ".join(f"{k} (mean ± std over seeds)" for k in keys)
     lines = [f"| baseline | {head} | returns per seed | train s (mean) |", "|---|" + "---|" * (len(keys) + 2)]
     for baseline, per_seed, seconds in rows:
@@ -124,7 +87,8 @@ MA2DBT (DeLighT, split view, width 64, one block) with each advantage baseline o
 run, {ESCORT_N_ENVS} env copies, {ESCORT_KWARGS}; critic λ 0.8, τ 0.01; training seeds {args.seeds}.
 Evaluation: {args.eval_episodes} episodes on seeds 10000–{10_000 + args.eval_episodes - 1} (not used in training),
 stochastic actions with the env's masks; each cell is the mean over training seeds of a run's mean over episodes,
-± the standard deviation over training seeds. The return is the team reward summed over an episode.
+± the standard deviation over training seeds. The return is the team reward summed over an episode. The random
+policy takes each sub-action uniformly among the options its mask allows (`RandomActor`, seed 12345).
 
 {table}
 

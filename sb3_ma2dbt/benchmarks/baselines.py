@@ -20,15 +20,13 @@ import pathlib
 import statistics
 import sys
 import time
-from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
-import numpy as np
 import torch as th
-from scipy import stats
 
 import envs  # noqa: F401  (registers the env ids)
+from sb3_ma2dbt.common.evaluation import Actor, ModelActor, RandomActor, episode_means, play, t_interval
 from sb3_ma2dbt.info import markdown
 from sb3_ma2dbt.ippo import IPPO
 from sb3_ma2dbt.ma2dbt import MA2DBT
@@ -85,64 +83,16 @@ def build(algo: str, env_id: str, seed: int, budget: int) -> Any:
     raise ValueError(f"Unknown algorithm {algo!r}.")
 
 
-def evaluate(act: Callable[[np.ndarray, np.ndarray | None], np.ndarray], env_id: str, episodes: int) -> float:
-    """Mean return over ``episodes`` episodes with the fixed evaluation seeds.
+def evaluate(actor: Actor, env_id: str, episodes: int) -> float:
+    """Mean return over ``episodes`` episodes on the fixed evaluation seeds (torch seeded per episode).
 
-    :param act: ``act(observation, action_masks) -> flat joint action``
+    :param actor: a :class:`~sb3_ma2dbt.common.evaluation.ModelActor` (stochastic) or a ``RandomActor``
     :param env_id: a registered id
-    :param episodes: evaluation episodes
+    :param episodes: evaluation episodes, on seeds :data:`EVAL_SEED`, :data:`EVAL_SEED` + 1, ...
     :return: the mean return
     """
-    env = gym.make(env_id)
-    team = env.unwrapped
-    returns = []
-    for k in range(episodes):
-        th.manual_seed(EVAL_SEED + k)
-        obs, _ = env.reset(seed=EVAL_SEED + k)
-        total, done = 0.0, False
-        while not done:
-            masks = team.action_masks() if team.provides_action_masks else None  # type: ignore[attr-defined]
-            obs, reward, terminated, truncated, _ = env.step(act(obs, masks))
-            total += float(reward)
-            done = terminated or truncated
-        returns.append(total)
-    return float(np.mean(returns))
-
-
-def policy_actor(model: Any) -> Callable[[np.ndarray, np.ndarray | None], np.ndarray]:
-    """The stochastic action function of a trained model on the team view.
-
-    :param model: a trained model
-    :return: ``act(observation, action_masks)``
-    """
-    if isinstance(model, IPPO):
-        return lambda obs, masks: model.predict(obs[None], deterministic=False)[0][0]
-    return lambda obs, masks: model.predict(obs, deterministic=False, action_masks=masks)[0]
-
-
-def random_actor(env_id: str, seed: int) -> Callable[[np.ndarray, np.ndarray | None], np.ndarray]:
-    """The uniformly random policy.
-
-    :param env_id: a registered id
-    :param seed: its generator's seed
-    :return: ``act(observation, action_masks)``
-    """
-    space = gym.make(env_id).action_space
-    space.seed(seed)
-    return lambda obs, masks: space.sample()
-
-
-def interval(values: list[float]) -> tuple[float, float, float]:
-    """Mean, standard deviation and the half-width of a 95 % t interval.
-
-    :param values: one value per seed
-    :return: (mean, std, half-width)
-    """
-    mean = float(np.mean(values))
-    if len(values) < 2:
-        return mean, 0.0, float("nan")
-    std = float(np.std(values, ddof=1))
-    return mean, std, float(stats.t.ppf(0.975, len(values) - 1) * std / np.sqrt(len(values)))
+    results = play(actor, env_id, range(EVAL_SEED, EVAL_SEED + episodes))
+    return episode_means(results, ["return"])["return"]
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -164,7 +114,7 @@ def main(argv: list[str] | None = None) -> None:
     results: dict[tuple[str, str], list[float]] = {}
     seconds: dict[tuple[str, str], list[float]] = {}
     for env_id in args.envs:
-        results[("random", env_id)] = [evaluate(random_actor(env_id, seed), env_id, args.eval_episodes) for seed in args.seeds]
+        results[("random", env_id)] = [evaluate(RandomActor(seed), env_id, args.eval_episodes) for seed in args.seeds]
         n_agents = gym.make(env_id).unwrapped.n_agents  # type: ignore[attr-defined]
         for algo in args.algos:
             for seed in args.seeds:
@@ -172,7 +122,7 @@ def main(argv: list[str] | None = None) -> None:
                 model = build(algo, env_id, seed, args.budget)
                 model.learn(args.budget * (n_agents if algo == "IPPO" else 1))
                 seconds.setdefault((algo, env_id), []).append(time.perf_counter() - start)
-                score = evaluate(policy_actor(model), env_id, args.eval_episodes)
+                score = evaluate(ModelActor(model, deterministic=False), env_id, args.eval_episodes)
                 results.setdefault((algo, env_id), []).append(score)
                 print(f"{env_id:16s} {algo:7s} seed {seed}: {score:9.2f}  ({seconds[(algo, env_id)][-1]:.0f} s)", flush=True)
                 model.env.close()
@@ -182,7 +132,7 @@ def main(argv: list[str] | None = None) -> None:
     for algo in ["random", *args.algos]:
         cells = []
         for env_id in args.envs:
-            mean, std, half = interval(results[(algo, env_id)])
+            mean, std, half = t_interval(results[(algo, env_id)])
             per_seed = ", ".join(f"{v:.1f}" for v in results[(algo, env_id)])
             cells.append(f"{mean:.1f} ± {std:.1f} (95 % CI ± {half:.1f}; seeds: {per_seed})")
         times = [t for env_id in args.envs for t in seconds.get((algo, env_id), [])]

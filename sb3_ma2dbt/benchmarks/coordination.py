@@ -13,13 +13,14 @@ import argparse
 import pathlib
 import time
 
-import gymnasium as gym
 import numpy as np
 import torch as th
 from stable_baselines3 import PPO
+from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_ma2dbt import MA2DBT
+from sb3_ma2dbt.common.evaluation import ModelActor, play
 from sb3_ma2dbt.info import markdown
 
 EVAL_SEEDS = range(10_000, 10_020)
@@ -43,18 +44,15 @@ def train(algo: str, env_kwargs: dict, budget: int, seed: int):
     return model.learn(budget)
 
 
-def evaluate(model, env_kwargs: dict) -> float:
-    """Mean reward per step of the deterministic policy over :data:`EVAL_SEEDS`."""
-    env = gym.make("CoordinationGame-v0", **env_kwargs)
-    per_step = []
-    for seed in EVAL_SEEDS:
-        obs, _ = env.reset(seed=seed)
-        total, steps, done = 0.0, 0, False
-        while not done:
-            obs, reward, terminated, truncated, _ = env.step(model.predict(obs, deterministic=True)[0])
-            total, steps, done = total + float(reward), steps + 1, terminated or truncated
-        per_step.append(total / steps)
-    return float(np.mean(per_step))
+def evaluate(model: BaseAlgorithm, env_kwargs: dict) -> float:
+    """Mean reward per step of the deterministic policy over :data:`EVAL_SEEDS`.
+
+    :param model: the trained model
+    :param env_kwargs: kwargs of ``CoordinationGame-v0``
+    :return: the mean over episodes of each episode's return divided by its length
+    """
+    results = play(ModelActor(model, deterministic=True), "CoordinationGame-v0", EVAL_SEEDS, env_kwargs)
+    return float(np.mean([r.values["return"] / r.values["length"] for r in results]))
 
 
 def main(argv: list[str] | None = None) -> None:

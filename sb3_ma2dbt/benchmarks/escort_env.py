@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from sb3_ma2dbt.common.evaluation import MEASURED, ScriptedActor, bootstrap_ci, play
 from sb3_ma2dbt.info import markdown
 
 
@@ -128,30 +129,13 @@ def time_escort_vec(
 
 
 def scripted_metrics(seeds: list[int]) -> dict[str, list[float]]:
-    """Episode metrics of the scripted policy on each seed.
+    """Episode metrics of the scripted policy on each seed (on the team view ``EscortEnv-v0``, default scenario).
 
     :param seeds: evaluation seeds
     :return: metric name -> one value per seed
     """
-    from envs.escort import ScriptedPolicy, parallel_env, run_episode
-
-    env = parallel_env()
-    policy = ScriptedPolicy(env)
-    rows = [run_episode(env, policy, s) for s in seeds]
-    return {k: [row[k] for row in rows] for k in rows[0]}
-
-
-def bootstrap_ci(values: list[float], rng: np.random.Generator, n: int = 10_000) -> tuple[float, float]:
-    """95% percentile-bootstrap interval of the mean.
-
-    :param values: the sample
-    :param rng: random generator
-    :param n: bootstrap resamples
-    :return: (low, high)
-    """
-    x = np.asarray(values, dtype=np.float64)
-    means = x[rng.integers(0, len(x), size=(n, len(x)))].mean(axis=1)
-    return float(np.percentile(means, 2.5)), float(np.percentile(means, 97.5))
+    results = play(ScriptedActor(), "EscortEnv-v0", seeds)
+    return {key: [r.values[key] for r in results] for key in results[0].values if key not in MEASURED}
 
 
 def small_op_microseconds(repeats: int = 5, calls: int = 100_000) -> float:

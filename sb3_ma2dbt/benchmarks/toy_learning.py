@@ -34,11 +34,11 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch as th
-from scipy import stats
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecNormalize
 
 from sb3_ma2dbt import MA2DBT, MAT
+from sb3_ma2dbt.common.evaluation import ModelActor, RandomActor, play, t_interval
 from sb3_ma2dbt.info import markdown
 
 __all__ = [
@@ -170,26 +170,18 @@ def train(algo: str, env_id: str, k: int, seed: int, budget: int | None = None) 
 def evaluate(model: MA2DBT | None, env_id: str, k: int, seeds: tuple[int, ...] = EVAL_SEEDS) -> np.ndarray:
     """Episode returns (summed primitive rewards) of a model, or of the uniformly random policy, on fixed seeds.
 
-    :param model: the trained model (stochastic actions, torch generator seeded first), or None for random
+    :param model: the trained model (stochastic actions), or None for a
+        :class:`~sb3_ma2dbt.common.evaluation.RandomActor` seeded :data:`RANDOM_POLICY_SEED`
     :param env_id: a registered id of :data:`CONFIGS`
     :param k: primitive steps per decision
-    :param seeds: the env's reset seeds, one episode each
+    :param seeds: the env's reset seeds, one episode each; torch's generator is seeded with
+        :data:`RANDOM_POLICY_SEED` once, before the first
     :return: the returns, one per seed
     """
-    env = gym.make(env_id, steps_per_decision=k, **CONFIGS[env_id].env_kwargs)
-    env.action_space.seed(RANDOM_POLICY_SEED)
-    th.manual_seed(RANDOM_POLICY_SEED)
-    returns = []
-    for seed in seeds:
-        obs, _ = env.reset(seed=seed)
-        total, done = 0.0, False
-        while not done:
-            action = env.action_space.sample() if model is None else model.predict(obs, deterministic=False)[0]
-            obs, reward, terminated, truncated, _ = env.step(action)
-            total, done = total + float(reward), terminated or truncated
-        returns.append(total)
-    env.close()
-    return np.asarray(returns)
+    actor = RandomActor(RANDOM_POLICY_SEED) if model is None else ModelActor(model, deterministic=False)
+    env_kwargs = {"steps_per_decision": k, **CONFIGS[env_id].env_kwargs}
+    results = play(actor, env_id, seeds, env_kwargs, generator_seed=RANDOM_POLICY_SEED)
+    return np.asarray([r.values["return"] for r in results])
 
 
 def random_returns(env_id: str, k: int, seeds: tuple[int, ...] = EVAL_SEEDS) -> np.ndarray:
@@ -316,20 +308,6 @@ def _train_and_score(algo: str, env_id: str, k: int, seed: int, budget: int) -> 
     return score, seconds
 
 
-def _mean_std(values: list[float] | np.ndarray) -> str:
-    values = np.asarray(values, dtype=float)
-    return f"{values.mean():.2f} ± {values.std(ddof=1) if len(values) > 1 else 0.0:.2f}"
-
-
-def _t_interval(values: list[float]) -> str:
-    """The 95% t interval of the mean over seeds."""
-    values_arr = np.asarray(values, dtype=float)
-    if len(values_arr) < 2:
-        return "–"
-    half = stats.t.ppf(0.975, len(values_arr) - 1) * values_arr.std(ddof=1) / np.sqrt(len(values_arr))
-    return f"[{values_arr.mean() - half:.2f}, {values_arr.mean() + half:.2f}]"
-
-
 def main(argv: list[str] | None = None) -> None:
     """Train every algorithm × env × k × seed, evaluate, measure the football product view, write the page.
 
@@ -389,8 +367,10 @@ def main(argv: list[str] | None = None) -> None:
             continue
         gap = np.mean(scores) - random_of[(env_id, k)]
         per_seed = ", ".join(f"{s:.2f}" for s in scores)
+        mean, std, half = t_interval(scores)
+        ci = f"[{mean - half:.2f}, {mean + half:.2f}]" if len(scores) > 1 else "–"
         lines.append(
-            f"| {env_id} | {k} | {algo} | {budget:,} | {_mean_std(scores)} | {_t_interval(scores)} | {per_seed} "
+            f"| {env_id} | {k} | {algo} | {budget:,} | {mean:.2f} ± {std:.2f} | {ci} | {per_seed} "
             f"| {gap:+.2f} (needed {CONFIGS[env_id].margin:+.2f}) | {np.mean(seconds):.0f} |"
         )
     table = "\n".join(lines)
@@ -425,7 +405,7 @@ return is the summed primitive reward of one episode, so the numbers are compara
 - Evaluation: one episode on each of the seeds {EVAL_SEEDS[0]}–{EVAL_SEEDS[-1]} (never used in training),
   **stochastic** policy (`predict(deterministic=False)`, torch generator seeded with {RANDOM_POLICY_SEED} first); a
   seed's score is its mean return over these {len(EVAL_SEEDS)} episodes. Random: uniformly random composite
-  actions (`action_space.sample()`, seeded {RANDOM_POLICY_SEED}) on the same eval seeds.
+  actions (`RandomActor`, seeded {RANDOM_POLICY_SEED}: the draws of `action_space.sample()`) on the same eval seeds.
 - "Margin over random": the mean over seeds minus random's mean; the tests
   (`tests/test_toy_learning.py`, `pytest -m slow`) require this margin for one training seed.
 
