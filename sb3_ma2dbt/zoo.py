@@ -115,11 +115,16 @@ UNAVAILABLE: dict[str, str] = {}
 
 
 def _config_dir() -> Path:
-    """The repository's ``zoo_configs/``, installed as the package ``sb3_ma2dbt.zoo_configs`` (setup.py)."""
-    try:
-        return Path(str(importlib.resources.files("sb3_ma2dbt.zoo_configs")))
-    except ModuleNotFoundError:  # a source tree on the path, not installed
-        return Path(__file__).resolve().parent.parent / "zoo_configs"
+    """The repository's ``zoo_configs/``, installed as the package ``sb3_ma2dbt.zoo_configs`` (setup.py).
+
+    The folder of the ``sb3_ma2dbt`` that is imported: inside it in a wheel install, beside it in a source tree or
+    an editable install (so a source tree on the path never reads the configs of another, installed, checkout).
+    """
+    package = Path(__file__).resolve().parent
+    for candidate in (package / "zoo_configs", package.parent / "zoo_configs"):
+        if (candidate / "__init__.py").is_file():
+            return candidate
+    return Path(str(importlib.resources.files("sb3_ma2dbt.zoo_configs")))
 
 
 #: The folder of ``<algo>.yml`` configs, found in a wheel install as in an editable one or a source tree.

@@ -139,6 +139,7 @@ def test_the_wheel_ships_the_zoo_configs_and_the_clis_find_them(installed_wheel,
     code = (
         "import sb3_ma2dbt, sb3_ma2dbt.zoo as zoo\n"
         f"assert sb3_ma2dbt.__file__.startswith({str(target)!r}), sb3_ma2dbt.__file__\n"
+        f"assert str(zoo.CONFIG_DIR).startswith({str(target)!r}), zoo.CONFIG_DIR\n"
         "print(' '.join(sorted(p.name for p in zoo.CONFIG_DIR.glob('*.yml'))), zoo.config_path('ma2dbt').is_file())"
     )
     out = _run(code, tmp_path, env={**os.environ, "PYTHONPATH": str(target)})
@@ -179,6 +180,15 @@ def test_the_wheel_ships_the_c_kernels_and_an_install_compiles_them(installed_wh
         for module, stem in ((fast_step, "escort_step"), (fast_decode, "ma2dbt_decide"))
     )
     assert built == here
+
+
+def test_the_zoo_configs_are_those_beside_the_imported_package():
+    """A source tree on the path reads its own zoo_configs/, even where another checkout is installed (editable)."""
+    import sb3_ma2dbt
+    from sb3_ma2dbt import zoo
+
+    assert zoo.CONFIG_DIR == pathlib.Path(sb3_ma2dbt.__file__).resolve().parent.parent / "zoo_configs"
+    assert zoo.config_path("ma2dbt").is_file()
 
 
 def test_the_main_job_help_shows_its_real_name_and_defaults(capsys):
