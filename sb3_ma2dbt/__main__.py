@@ -25,7 +25,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 
 import envs
 from sb3_ma2dbt import MA2DBT
-from sb3_ma2dbt.common.vec_evaluation import evaluate_batch, model_act, random_act
+from sb3_ma2dbt.common.evaluation import evaluate_batch, model_batch_act, random_batch_act
 
 ESCORT_ID = "EscortEnv-v0"
 #: First evaluation seed (training seeds are ``seed · 1000 + i``, far below).
@@ -120,9 +120,9 @@ def main(argv: list[str] | None = None) -> None:
     probe = venv()
     nvec, n_agents = probe.get_attr("nvec_agent")[0], probe.get_attr("n_agents")[0]
     rows = [
-        ("MA2DBT (sampled)", evaluate_batch(model_act(model, deterministic=False), venv())),
-        ("MA2DBT (deterministic)", evaluate_batch(model_act(model, deterministic=True), venv())),
-        ("random", evaluate_batch(random_act(nvec, n_agents, seed=EVAL_SEED), probe)),
+        ("MA2DBT (sampled)", evaluate_batch(model_batch_act(model, deterministic=False), venv())),
+        ("MA2DBT (deterministic)", evaluate_batch(model_batch_act(model, deterministic=True), venv())),
+        ("random", evaluate_batch(random_batch_act(nvec, n_agents, seed=EVAL_SEED), probe)),
     ]
     if escort:
         rows.append(("scripted", _scripted(args.level, args.eval_episodes)))

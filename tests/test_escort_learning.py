@@ -42,7 +42,8 @@ def test_t_interval_matches_scipy():
     mean, half = bench.t_interval(values)
     low, high = stats.t.interval(0.95, len(values) - 1, loc=np.mean(values), scale=stats.sem(values))
     assert mean == pytest.approx(np.mean(values)) and half == pytest.approx((high - low) / 2)
-    assert bench.t_interval([0.3]) == (0.3, 0.0)
+    mean, half = bench.t_interval([0.3])
+    assert mean == 0.3 and np.isnan(half)
 
 
 def test_hyperparameter_parser():

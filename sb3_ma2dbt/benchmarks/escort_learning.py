@@ -86,13 +86,13 @@ def evaluate(
     :return: metric → one value per episode (seed order)
     """
     from envs.escort import EscortVecEnv
-    from sb3_ma2dbt.common.vec_evaluation import evaluate_batch, model_act, random_act
+    from sb3_ma2dbt.common.evaluation import evaluate_batch, model_batch_act, random_batch_act
 
     venv = EscortVecEnv(episodes, seed=EVAL_SEED, level=level, **(env_kwargs or {}))
     if policy == "random":
-        act = random_act(venv.nvec_agent, venv.n_agents, seed=EVAL_SEED)
+        act = random_batch_act(venv.nvec_agent, venv.n_agents, seed=EVAL_SEED)
     else:
-        act = model_act(policy, deterministic)
+        act = model_batch_act(policy, deterministic)
     results = evaluate_batch(act, venv)
     venv.close()
     return {key: [r[key] for r in results] for key in METRICS}
@@ -185,17 +185,15 @@ def _run_and_store(task: dict[str, Any]) -> str:
 
 # ---------------------------------------------------------------------------------------------- the page
 def t_interval(values: list[float] | np.ndarray) -> tuple[float, float]:
-    """Mean and the half-width of its 95% Student-t interval over seeds (0 for one seed).
+    """Mean over seeds and the half-width of its 95% Student-t interval (nan for one seed).
 
     :param values: one value per seed
     :return: mean, half-width
     """
-    from scipy import stats
+    from sb3_ma2dbt.common.evaluation import t_interval as interval
 
-    x = np.asarray(values, dtype=np.float64)
-    if x.size < 2:
-        return float(x.mean()), 0.0
-    return float(x.mean()), float(stats.t.ppf(0.975, x.size - 1) * x.std(ddof=1) / np.sqrt(x.size))
+    mean, _, half = interval(list(values))
+    return mean, half
 
 
 def _curves(records: list[dict[str, Any]], mode: str, key: str) -> tuple[np.ndarray, np.ndarray]:
@@ -227,7 +225,8 @@ def plot_level(level: str, records: list[dict[str, Any]], refs: dict[str, dict[s
             mean = values.mean(0)
             half = np.array([t_interval(values[:, i])[1] for i in range(values.shape[1])])
             ax.plot(steps, mean, color=color, label=f"MA2DBT ({mode})")
-            ax.fill_between(steps, mean - half, mean + half, color=color, alpha=0.2)
+            if np.all(np.isfinite(half)):  # an interval needs two seeds
+                ax.fill_between(steps, mean - half, mean + half, color=color, alpha=0.2)
         for name, color in (("random", "C7"), ("scripted", "C3")):
             ax.axhline(float(np.mean(refs[name][key])), color=color, linestyle="--", label=name)
         ax.set_title(f"{level}: {METRICS[key]}")
@@ -241,7 +240,7 @@ def plot_level(level: str, records: list[dict[str, Any]], refs: dict[str, dict[s
 
 def _cell(values: list[float] | np.ndarray) -> str:
     mean, half = t_interval(values)
-    return f"{mean:.2f} ± {half:.2f}" if len(values) > 1 else f"{mean:.2f}"
+    return f"{mean:.2f} ± {half:.2f}" if np.isfinite(half) else f"{mean:.2f}"
 
 
 def _goal_line(level: str, finals: dict[str, list[float]], refs: dict[str, dict[str, list[float]]], budget: int) -> str:
@@ -253,13 +252,16 @@ def _goal_line(level: str, finals: dict[str, list[float]], refs: dict[str, dict[
     else:
         what = f"{key} ≥ {target:.2f}"
     budget_note = "" if budget <= goal_budget else f" (this run's budget {budget:,} exceeds the goal's {goal_budget:,})"
-    if mean - half >= target:
-        verdict = "**met**"
+    if not np.isfinite(half):
+        verdict = f"not decided with one seed (goal {'reached' if mean >= target else 'not reached'} by its mean)"
+    elif mean - half >= target:
+        verdict = "**met** (the whole interval is above the goal)"
     elif mean + half < target:
-        verdict = f"**missed** by {target - mean:.2f}"
+        verdict = f"**missed** by {target - mean:.2f} (the whole interval is below the goal)"
     else:
         verdict = f"not decided: the interval [{mean - half:.2f}, {mean + half:.2f}] contains the goal"
-    measured = f"Measured (sampled policy) {mean:.2f} ± {half:.2f} at {budget:,}"
+    spread = f" ± {half:.2f}" if np.isfinite(half) else " (one seed: no interval)"
+    measured = f"Measured (sampled policy) {mean:.2f}{spread} at {budget:,}"
     return f"Goal: {what} within {goal_budget:,} team-steps{budget_note}. {measured}: {verdict}."
 
 

@@ -1,4 +1,4 @@
-"""Batched held-out evaluation (``sb3_ma2dbt.common.vec_evaluation``) against hand counts and single-env loops."""
+"""Batched held-out evaluation (``sb3_ma2dbt.common.evaluation.evaluate_batch``) against hand counts and single-env loops."""
 
 import gymnasium as gym
 import numpy as np
@@ -7,7 +7,7 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecEnv
 
 import envs  # noqa: F401
-from sb3_ma2dbt.common.vec_evaluation import evaluate_batch, model_act, random_act
+from sb3_ma2dbt.common.evaluation import evaluate_batch, model_batch_act, random_batch_act
 
 
 class _Counting(VecEnv):
@@ -80,9 +80,9 @@ def test_returns_match_one_env_per_seed():
         assert result["return"] == pytest.approx(total) and result["length"] == steps
 
 
-def test_random_act_is_uniform_over_the_allowed_options():
+def test_random_batch_act_is_uniform_over_the_allowed_options():
     nvec = np.array([4, 3])
-    act = random_act(nvec, n_agents=2, seed=0)
+    act = random_batch_act(nvec, n_agents=2, seed=0)
     masks = np.zeros((1, 2 * 7), dtype=bool)
     masks[0, [1, 3]] = True  # agent 0, sub-action 0: options 1 and 3
     masks[0, [4, 5, 6]] = True  # agent 0, sub-action 1: all three
@@ -98,7 +98,7 @@ def test_random_act_is_uniform_over_the_allowed_options():
             assert abs(count / 4000 - p) < 4 * np.sqrt(p * (1 - p) / 4000) + 1e-9  # within 4 standard errors
 
 
-def test_model_act_passes_masks_to_a_maskable_predict():
+def test_model_batch_act_passes_masks_to_a_maskable_predict():
     seen = {}
 
     class Model:
@@ -107,5 +107,5 @@ def test_model_act_passes_masks_to_a_maskable_predict():
             return np.zeros((obs.shape[0], 1), dtype=np.int64), None
 
     masks = np.ones((2, 2), dtype=bool)
-    model_act(Model(), deterministic=True)(np.zeros((2, 1, 1)), masks)
+    model_batch_act(Model(), deterministic=True)(np.zeros((2, 1, 1)), masks)
     assert seen["masks"] is masks and seen["deterministic"] is True
