@@ -49,7 +49,17 @@ def test_t_interval_matches_scipy():
 def test_hyperparameter_parser():
     parsed = bench.parse_hyperparams(["learning_rate:1e-3", "gamma:0.995", "policy_kwargs:dict(value_norm=True)"])
     assert parsed == {"learning_rate": 1e-3, "gamma": 0.995, "policy_kwargs": {"value_norm": True}}
+    assert bench.parse_hyperparams(["learning_rate:lin_1e-3"]) == {"learning_rate": "lin_1e-3"}
     with pytest.raises(ValueError, match="key:value"):
         bench.parse_hyperparams(["gamma"])
     with pytest.raises(ValueError, match="not a Python literal"):
         bench.parse_hyperparams(["policy_kwargs:__import__('os')"])
+
+
+def test_linear_schedules_like_the_zoo():
+    settings = bench.with_schedules({"learning_rate": "lin_1e-3", "gamma": 0.99})
+    assert settings["gamma"] == 0.99
+    schedule = settings["learning_rate"]
+    assert schedule(1.0) == pytest.approx(1e-3) and schedule(0.25) == pytest.approx(2.5e-4) and schedule(0.0) == 0.0
+    with pytest.raises(ValueError, match="lin_"):
+        bench.with_schedules({"learning_rate": "1e-3"})

@@ -118,6 +118,35 @@ def evaluate_scripted(level: str, episodes: int, env_kwargs: dict[str, Any] | No
 
 
 # ---------------------------------------------------------------------------------------------- one run
+def with_schedules(hyperparams: dict[str, Any]) -> dict[str, Any]:
+    """The RL Zoo's ``"lin_<x>"`` for ``learning_rate`` / ``clip_range``: x times the remaining progress (1 → 0).
+
+    :param hyperparams: MA2DBT arguments, as given
+    :return: the same, with linear schedules as callables
+    """
+    out = dict(hyperparams)
+    for key in ("learning_rate", "clip_range"):
+        value = out.get(key)
+        if isinstance(value, str):
+            if not value.startswith("lin_"):
+                raise ValueError(f"{key}: a number or 'lin_<x>', got {value!r}")
+            out[key] = LinearSchedule(float(value[4:]))
+    return out
+
+
+class LinearSchedule:
+    """``x · progress_remaining``: from ``x`` at the start of ``learn`` to 0 at its end (picklable).
+
+    :param initial: the value at the start
+    """
+
+    def __init__(self, initial: float) -> None:
+        self.initial = initial
+
+    def __call__(self, progress_remaining: float) -> float:
+        return self.initial * progress_remaining
+
+
 def train_run(task: dict[str, Any]) -> dict[str, Any]:
     """Train one (level, seed) run with evaluations along the way (a worker process).
 
@@ -137,7 +166,7 @@ def train_run(task: dict[str, Any]) -> dict[str, Any]:
     env_kwargs = dict(task["env_kwargs"])
     assert seed * 1000 + task["n_envs"] < EVAL_SEED, "training seeds must stay below the evaluation seeds"
     venv = VecMonitor(EscortVecEnv(task["n_envs"], seed=seed * 1000, level=level, **env_kwargs))
-    model = MA2DBT("MlpPolicy", venv, seed=seed, device="cpu", **task["hyperparams"])
+    model = MA2DBT("MlpPolicy", venv, seed=seed, device="cpu", **with_schedules(task["hyperparams"]))
     curve: list[dict[str, Any]] = []
     start = time.perf_counter()
 
@@ -303,7 +332,7 @@ def render(
         lines += [
             f"## Level `{level}`",
             "",
-            f"![{level}](escort_learning_{level}.png)",
+            f"![{level}]({out.stem}_{level}.png)",
             "",
             f"Training seeds {seeds}, {first['n_envs']} envs, budget {budget:,} team-steps per run, "
             f"{first['eval_episodes']} evaluation episodes; env kwargs {first['env_kwargs']}; hyperparameters: "
@@ -323,13 +352,14 @@ def render(
             lines.append(f"| {name} (mean over episodes) | – | " + " | ".join(cells) + " |")
         finals = {key: list(_curves(runs, "sampled", key)[1][:, -1]) for key in METRICS}
         lines += ["", _goal_line(level, finals, refs[level], budget), ""]
-        plot_level(level, runs, refs[level], out.parent / f"escort_learning_{level}.png")
+        plot_level(level, runs, refs[level], out.parent / f"{out.stem}_{level}.png")
     return "\n".join(lines) + "\n"
 
 
 # ---------------------------------------------------------------------------------------------- CLI
 def parse_hyperparams(items: list[str]) -> dict[str, Any]:
-    """``["key:value", ...]`` → MA2DBT keyword arguments, each value a Python literal or ``dict(...)`` of literals.
+    """``["key:value", ...]`` → MA2DBT keyword arguments, each value a Python literal, ``dict(...)`` of literals or
+    ``lin_<x>`` (a linear schedule, see :func:`with_schedules`).
 
     :param items: the command-line items
     :return: the keyword arguments
@@ -340,6 +370,9 @@ def parse_hyperparams(items: list[str]) -> dict[str, Any]:
         key, sep, value = item.partition(":")
         if not sep or not key:
             raise ValueError(f"expected key:value, got {item!r}")
+        if value.startswith("lin_"):  # the RL Zoo's linear schedule, as written there
+            out[key] = value
+            continue
         try:
             tree = ast.parse(value, mode="eval").body
             if isinstance(tree, ast.Call) and isinstance(tree.func, ast.Name) and tree.func.id == "dict" and not tree.args:
