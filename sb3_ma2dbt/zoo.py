@@ -115,11 +115,18 @@ UNAVAILABLE: dict[str, str] = {}
 
 
 def _config_dir() -> Path:
-    """The repository's ``zoo_configs/``, installed as the package ``sb3_ma2dbt.zoo_configs`` (setup.py)."""
+    """The repository's ``zoo_configs/``, installed as the package ``sb3_ma2dbt.zoo_configs`` (setup.py).
+
+    The folder beside this very package comes first: a source tree (a git worktree, say) imported ahead of an
+    editable install of another checkout reads its own configs, not the install's.
+    """
+    source = Path(__file__).resolve().parent.parent / "zoo_configs"
+    if (source / "__init__.py").is_file():
+        return source
     try:
         return Path(str(importlib.resources.files("sb3_ma2dbt.zoo_configs")))
-    except ModuleNotFoundError:  # a source tree on the path, not installed
-        return Path(__file__).resolve().parent.parent / "zoo_configs"
+    except ModuleNotFoundError:  # pragma: no cover - neither a source tree nor an install
+        return source
 
 
 #: The folder of ``<algo>.yml`` configs, found in a wheel install as in an editable one or a source tree.
