@@ -113,6 +113,8 @@ def test_the_wheel_ships_the_zoo_configs_and_the_clis_find_them(tmp_path):
     names = set(zipfile.ZipFile(wheel).namelist())
     configs = sorted(p.name for p in (ROOT / "zoo_configs").glob("*.yml"))
     assert configs and all(f"sb3_ma2dbt/zoo_configs/{name}" in names for name in configs)
+    specs = sorted(p.name for p in (ROOT / "experiments").glob("*.yml"))
+    assert specs and all(f"sb3_ma2dbt/experiment_specs/{name}" in names for name in specs)
     # Installed from the wheel alone (no source tree on the path), the zoo finds every config without -conf.
     target = tmp_path / "site"
     install = subprocess.run(
@@ -125,11 +127,13 @@ def test_the_wheel_ships_the_zoo_configs_and_the_clis_find_them(tmp_path):
     code = (
         "import sb3_ma2dbt, sb3_ma2dbt.zoo as zoo\n"
         f"assert sb3_ma2dbt.__file__.startswith({str(target)!r}), sb3_ma2dbt.__file__\n"
-        "print(' '.join(sorted(p.name for p in zoo.CONFIG_DIR.glob('*.yml'))), zoo.config_path('ma2dbt').is_file())"
+        "print(' '.join(sorted(p.name for p in zoo.CONFIG_DIR.glob('*.yml'))), zoo.config_path('ma2dbt').is_file())\n"
+        "from sb3_ma2dbt.experiments.spec import resolve_spec\n"
+        "print(resolve_spec('fig5_go_together').is_file(), resolve_spec('fig5_go_together').parent.name)"
     )
     out = _run(code, tmp_path, env={**os.environ, "PYTHONPATH": str(target)})
     assert out.returncode == 0, out.stderr[-2000:]
-    assert out.stdout.split() == [*configs, "True"]
+    assert out.stdout.split() == [*configs, "True", "True", "experiment_specs"]
 
 
 def test_the_main_job_help_shows_its_real_name_and_defaults(capsys):

@@ -34,6 +34,7 @@ to the env id (with its kwargs, ``GoTogether-v0-steps_per_decision=3``, when the
 from __future__ import annotations
 
 import difflib
+import importlib.resources
 import json
 import math
 import re
@@ -54,6 +55,7 @@ __all__ = [
     "ENV_KEYS",
     "EVAL_SEED_OFFSET",
     "SB3_ALGORITHMS",
+    "SPEC_DIR",
     "SPEC_KEYS",
     "AlgoSpec",
     "EnvSpec",
@@ -61,6 +63,7 @@ __all__ = [
     "SpecError",
     "evaluation_seeds",
     "load_spec",
+    "resolve_spec",
 ]
 
 #: Evaluation episode ``i`` is reset with seed ``EVAL_SEED_OFFSET + i``; training seeds (and the seeds of
@@ -92,6 +95,34 @@ ENV_KEYS = ("id", "kwargs", "label", "budget", "score_range")
 #: Config keys a spec may not override, and where their value comes from instead.
 _NOT_OVERRIDES = {"n_timesteps": "the spec's budget", "env_kwargs": "the kwargs of envs[]"}
 _SAFE = re.compile(r"^[A-Za-z0-9._=-]+$")
+
+
+def _spec_dir() -> Path:
+    """The repository's ``experiments/`` beside this package, else the installed ``sb3_ma2dbt.experiment_specs``."""
+    source = Path(__file__).resolve().parents[2] / "experiments"
+    if (source / "__init__.py").is_file():
+        return source
+    try:
+        return Path(str(importlib.resources.files("sb3_ma2dbt.experiment_specs")))
+    except ModuleNotFoundError:  # pragma: no cover - neither a source tree nor an install
+        return source
+
+
+#: The folder of the paper's specs (``experiments/*.yml``), in a source tree or a wheel install.
+SPEC_DIR = _spec_dir()
+
+
+def resolve_spec(name: str | Path) -> Path:
+    """A spec's file: ``name`` itself when it exists, else the shipped ``experiments/<name>.yml``.
+
+    :param name: a path, or the name of one of the paper's specs (``fig5_go_together``)
+    :return: the path (which may not exist: :func:`load_spec` says so)
+    """
+    path = Path(name)
+    if path.exists() or path.parent != Path("."):
+        return path
+    shipped = SPEC_DIR / (path.name if path.suffix == ".yml" else f"{path.name}.yml")
+    return shipped if shipped.is_file() else path
 
 
 class SpecError(ValueError):
@@ -321,10 +352,11 @@ def load_spec(path: str | Path) -> ExperimentSpec:
     Each (algorithm, env) cell is checked against its zoo config entry (which must exist) as the runner will
     build it, so that a grid never stops at its 40th run on a typo.
 
-    :param path: the YAML file
+    :param path: the YAML file (or the name of a shipped spec, see :func:`resolve_spec`)
     :return: the spec
     :raises SpecError: one line naming the file, the key and what is wrong
     """
+    path = resolve_spec(path)
     where = str(path)
     try:
         text = Path(path).read_text()
