@@ -180,6 +180,9 @@ def test_a_tiny_grid_on_the_local_backend(local_grid: Path) -> None:
     # The same command again runs nothing.
     report = run_grid(load_spec(local_grid / "spec.yml"), local_grid.parent, progress=False)
     assert report.skipped == 4 and not report.finished
+    # Another --scale would mix budgets in one grid: refused, nothing runs.
+    with pytest.raises(SpecError, match=r"finished with other settings \(.*team_steps 32 → 64"):
+        run_grid(load_spec(local_grid / "spec.yml"), local_grid.parent, scale=2.0, progress=False)
 
 
 def test_the_same_grid_on_ray_gives_the_same_results(local_grid: Path, tmp_path: Path) -> None:

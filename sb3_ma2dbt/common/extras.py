@@ -2,8 +2,8 @@
 
 The RL Zoo commands (``python -m sb3_ma2dbt.train``, ``enjoy``, ``evaluate``, ``record_video`` and their console
 scripts) need the ``zoo`` extra; TensorBoard logging (``tensorboard_log=``, the zoo's ``-tb``) needs ``tensorboard``
-(also in ``zoo``); the experiment plots (``python -m sb3_ma2dbt.experiments plot``) need ``experiments`` (rliable) and
-its Ray backend ``ray``. Without them a raw ``ModuleNotFoundError`` deep in an import says nothing of the fix.
+(also in ``zoo``); the plots of ``python -m sb3_ma2dbt.experiments`` need ``experiments`` (rliable), its Ray backend
+``ray``. Without them a raw ``ModuleNotFoundError`` deep in an import says nothing of the fix.
 """
 
 from __future__ import annotations

@@ -26,7 +26,7 @@ import sys
 import traceback
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
@@ -158,6 +158,28 @@ def _ray(
             ray.shutdown()
 
 
+def _check_finished(root: Path, tasks: Sequence[RunTask]) -> None:
+    """Refuse a grid folder whose finished runs were made with other settings (another budget, ``--scale``, override).
+
+    :param root: ``DIR/<name>``
+    :param tasks: the runs of this command
+    :raises SpecError: naming the first such run and what differs
+    """
+    for task in tasks:
+        path = root / task.relpath / RESULT
+        if not path.is_file():
+            continue
+        saved = json.loads(path.read_text()).get("task", {})
+        wanted = json.loads(json.dumps(asdict(task), default=str))
+        changed = sorted(key for key in wanted if saved.get(key) != wanted[key])
+        if changed:
+            detail = ", ".join(f"{key} {saved.get(key)!r} → {wanted[key]!r}" for key in changed[:3])
+            raise SpecError(
+                f"{root / task.relpath} was finished with other settings ({detail}); "
+                "rerun with the settings it was made with, or use another --out"
+            )
+
+
 def run_grid(
     spec: ExperimentSpec,
     out: str | Path,
@@ -192,6 +214,7 @@ def run_grid(
     with grid_lock(root):
         clean_stale(root)
         write_atomic(root / "spec.yml", Path(spec.path).read_text())
+        _check_finished(root, tasks)
         pending = [task for task in tasks if not (root / task.relpath / RESULT).is_file()]
         report.skipped = len(tasks) - len(pending)
         bar = tqdm(total=len(tasks), initial=report.skipped, unit="run", disable=not progress, desc=spec.name, file=sys.stderr)
