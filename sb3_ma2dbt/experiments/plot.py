@@ -115,27 +115,34 @@ def _safe(label: str) -> str:
     return re.sub(r"[^A-Za-z0-9._=-]", "_", label)
 
 
-def _plot_curves(root: Path, results: list[dict[str, Any]], algos: list[str], env_names: list[str], metric: str) -> list[Path]:
+def _plot_curves(
+    root: Path, results: list[dict[str, Any]], algos: list[str], env_names: list[str], metric: str, reps: int
+) -> list[Path]:
     out = root / "plots"
     files = []
     columns = min(3, len(env_names))
     rows = -(-len(env_names) // columns)
     grid, axes = plt.subplots(rows, columns, figsize=(4.5 * columns, 3.4 * rows), squeeze=False)
     for index, env in enumerate(env_names):
+        lines = []  # (color, label, x, mean, interval or None), computed once for both figures
+        for color, algo in enumerate(algos):
+            runs = [r for r in results if r["env"] == env and r["algo"] == algo]
+            if not runs:
+                continue
+            x, scores = _curves(root, runs, metric)
+            interval = None
+            if len(runs) > 1:
+                _, estimate = rly.get_interval_estimates(
+                    {algo: scores}, lambda s: s.mean(axis=0), reps=reps, random_state=_rng()
+                )
+                interval = estimate[algo]
+            lines.append((f"C{color}", f"{algo} ({len(runs)} seed{'s' * (len(runs) > 1)})", x, scores.mean(axis=0), interval))
         single, ax_single = plt.subplots(figsize=(5.5, 3.8))
         for ax in (ax_single, axes[index // columns][index % columns]):
-            for color, algo in enumerate(algos):
-                runs = [r for r in results if r["env"] == env and r["algo"] == algo]
-                if not runs:
-                    continue
-                x, scores = _curves(root, runs, metric)
-                mean = scores.mean(axis=0)
-                ax.plot(x, mean, color=f"C{color}", label=f"{algo} ({len(runs)} seed{'s' * (len(runs) > 1)})")
-                if len(runs) > 1:
-                    _, interval = rly.get_interval_estimates(
-                        {algo: scores}, lambda s: s.mean(axis=0), reps=_REPS, random_state=_rng()
-                    )
-                    ax.fill_between(x, interval[algo][0], interval[algo][1], color=f"C{color}", alpha=0.2, linewidth=0)
+            for color, label, x, mean, interval in lines:
+                ax.plot(x, mean, color=color, label=label)
+                if interval is not None:
+                    ax.fill_between(x, interval[0], interval[1], color=color, alpha=0.2, linewidth=0)
             ax.set_title(env, fontsize=10)
             ax.set_xlabel("team-steps")
             ax.set_ylabel(metric)
@@ -219,7 +226,7 @@ def plot_grid(root: str | Path, metric: str | None = None, reps: int = _REPS) ->
         if isinstance(item, dict) and item.get("score_range"):
             ranges[item.get("label") or item["id"]] = item["score_range"]
     (root / "plots").mkdir(exist_ok=True)
-    files = _plot_curves(root, results, algos, env_names, metric)
+    files = _plot_curves(root, results, algos, env_names, metric, reps)
 
     matrices, tasks, bounds = aggregate_scores(results, algos, env_names, metric, ranges)
     points, intervals = rly.get_interval_estimates(matrices, _aggregate, reps=reps, random_state=_rng())
