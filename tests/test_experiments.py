@@ -239,7 +239,10 @@ def test_plots_and_rliable_aggregates(local_grid: Path, tmp_path: Path) -> None:
     assert iqm["ci95"][0] <= iqm["point"] <= iqm["ci95"][1]
     (pair,) = document["probability_of_improvement"]
     assert 0 <= pair["ci95"][0] <= pair["p"] <= pair["ci95"][1] <= 1 and pair["verdict"]
-    assert "| mappo | CoordinationGame-v0 |" in (root / "plots" / "aggregate.md").read_text()
+    table = (root / "plots" / "aggregate.md").read_text()
+    assert "| mappo | CoordinationGame-v0 |" in table
+    plot_grid(root, reps=200)  # the bootstrap is seeded: the same intervals again
+    assert (root / "plots" / "aggregate.md").read_text() == table
     # One algorithm with one seed: curves without an interval, aggregates, no pairs.
     shutil.rmtree(root / "mappo")
     shutil.rmtree(root / "ma2dbt_small" / "CoordinationGame-v0" / "seed_1")

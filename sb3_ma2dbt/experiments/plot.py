@@ -57,8 +57,24 @@ def _aggregate(scores: np.ndarray) -> np.ndarray:
     return np.array([metrics.aggregate_iqm(scores), metrics.aggregate_mean(scores), metrics.aggregate_median(scores)])
 
 
-def _rng() -> np.random.RandomState:
-    return np.random.RandomState(0)  # the same intervals at every call
+def _estimates(scores: dict[str, Any], func: Any, reps: int) -> tuple[dict[str, Any], dict[str, Any]]:
+    """rliable's ``get_interval_estimates``, the same at every call.
+
+    rliable 1.2 draws its resampled runs from numpy's global generator (``np.random.choice`` in
+    ``StratifiedBootstrap.update_indices``) whatever ``random_state`` it is given: the global generator is
+    seeded for the call and restored after it.
+
+    :param scores: name → score matrix (or a pair of matrices)
+    :param func: the aggregate
+    :param reps: bootstrap replications
+    :return: ``(point estimates, 95% intervals)``
+    """
+    state = np.random.get_state()
+    np.random.seed(0)
+    try:
+        return rly.get_interval_estimates(scores, func, reps=reps, random_state=np.random.RandomState(0))
+    finally:
+        np.random.set_state(state)
 
 
 # rliable 1.2 passes arch's ``random_state``, which arch 7 deprecates (a FutureWarning at every call).
@@ -132,9 +148,7 @@ def _plot_curves(
             x, scores = _curves(root, runs, metric)
             interval = None
             if len(runs) > 1:
-                _, estimate = rly.get_interval_estimates(
-                    {algo: scores}, lambda s: s.mean(axis=0), reps=reps, random_state=_rng()
-                )
+                _, estimate = _estimates({algo: scores}, lambda s: s.mean(axis=0), reps)
                 interval = estimate[algo]
             lines.append((f"C{color}", f"{algo} ({len(runs)} seed{'s' * (len(runs) > 1)})", x, scores.mean(axis=0), interval))
         single, ax_single = plt.subplots(figsize=(5.5, 3.8))
@@ -229,11 +243,11 @@ def plot_grid(root: str | Path, metric: str | None = None, reps: int = _REPS) ->
     files = _plot_curves(root, results, algos, env_names, metric, reps)
 
     matrices, tasks, bounds = aggregate_scores(results, algos, env_names, metric, ranges)
-    points, intervals = rly.get_interval_estimates(matrices, _aggregate, reps=reps, random_state=_rng())
+    points, intervals = _estimates(matrices, _aggregate, reps)
     figure, _ = plot_utils.plot_interval_estimates(
         points, intervals, metric_names=list(AGGREGATES), algorithms=list(matrices), xlabel="", row_height=0.5
     )
-    figure.supxlabel(f"normalised {metric} (95% stratified-bootstrap intervals)", y=-0.02 - 0.1 / len(matrices))
+    figure.suptitle(f"normalised {metric}, 95% stratified-bootstrap intervals", y=1.12, fontsize=12)
     figure.savefig(root / "plots" / "aggregate.png", dpi=110, bbox_inches="tight")
     plt.close(figure)
     files.append(root / "plots" / "aggregate.png")
@@ -250,9 +264,7 @@ def plot_grid(root: str | Path, metric: str | None = None, reps: int = _REPS) ->
                 shared[f"{x},{y}"] = common
     poi, poi_intervals = {}, {}
     if pairs:
-        poi, poi_intervals = rly.get_interval_estimates(
-            pairs, metrics.probability_of_improvement, reps=reps, random_state=_rng()
-        )
+        poi, poi_intervals = _estimates(pairs, metrics.probability_of_improvement, reps)
         figure = plot_utils.plot_probability_of_improvement(poi, poi_intervals, figsize=(5, 0.5 + 0.45 * len(pairs)))
         figure = getattr(figure, "figure", figure)
         figure.savefig(root / "plots" / "probability_of_improvement.png", dpi=110, bbox_inches="tight")
@@ -283,9 +295,7 @@ def _final_rows(results: list[dict[str, Any]], algos: list[str], env_names: list
             values = np.array([_score(r["summary"], metric, env) for r in runs])
             low = high = float(values.mean())
             if len(values) > 1:
-                _, interval = rly.get_interval_estimates(
-                    {algo: values[:, None]}, lambda s: np.array([s.mean()]), reps=reps, random_state=_rng()
-                )
+                _, interval = _estimates({algo: values[:, None]}, lambda s: np.array([s.mean()]), reps)
                 low, high = float(interval[algo][0][0]), float(interval[algo][1][0])
             rows.append(
                 {
