@@ -21,8 +21,8 @@ def test_a_tiny_benchmark_runs_resumes_and_renders(tmp_path):
     assert record["hyperparams"]["policy_kwargs"] == {"value_norm": True, "d_model": 16}
     assert (runs / "recon" / "seed_0.zip").is_file() and not list(runs.rglob(".*partial*"))
     page = out.read_text()
-    assert "## Level `recon`" in page and "escort_learning_recon.png" in page and "Goal: success ≥ 0.80" in page
-    assert (tmp_path / "escort_learning_recon.png").stat().st_size > 1000
+    assert "## Level `recon`" in page and "page_recon.png" in page and "Goal: success ≥ 0.80" in page
+    assert (tmp_path / "page_recon.png").stat().st_size > 1000
     data = json.loads(out.with_suffix(".json").read_text())
     assert {r["seed"] for r in data["runs"]} == {0, 1} and set(data["references"]["recon"]) == {"random", "scripted"}
     stamp = (runs / "recon" / "seed_0.json").stat().st_mtime_ns

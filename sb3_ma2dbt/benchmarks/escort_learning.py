@@ -32,11 +32,12 @@ import os
 import pathlib
 import platform
 import sys
-import tempfile
 import time
 from typing import Any
 
 import numpy as np
+
+from sb3_ma2dbt.common.save_util import write_atomic
 
 LEVELS = ("recon", "jam3", "jam6", "full")
 #: First evaluation seed; training seeds are ``seed * 1000 + i`` (i < n_envs ≤ 1000), far below it.
@@ -160,6 +161,7 @@ def train_run(task: dict[str, Any]) -> dict[str, Any]:
 
     from envs.escort import EscortVecEnv
     from sb3_ma2dbt import MA2DBT
+    from sb3_ma2dbt.common.evaluation import preserved_rng
 
     th.set_num_threads(1)
     level, seed, episodes = task["level"], int(task["seed"]), int(task["eval_episodes"])
@@ -173,8 +175,9 @@ def train_run(task: dict[str, Any]) -> dict[str, Any]:
     def point() -> None:
         row: dict[str, Any] = {"team_steps": int(model.num_timesteps), "wall_s": time.perf_counter() - start}
         for mode, deterministic in (("sampled", False), ("deterministic", True)):
-            th.manual_seed(EVAL_SEED)
-            values = evaluate(model, level, episodes, env_kwargs, deterministic)
+            with preserved_rng():  # training goes on from its own random state, not the evaluation's
+                th.manual_seed(EVAL_SEED)
+                values = evaluate(model, level, episodes, env_kwargs, deterministic)
             row[mode] = {key: float(np.mean(v)) for key, v in values.items()}
         curve.append(row)
         shown = ", ".join(f"{key} {row['sampled'][key]:.2f}" for key in COLUMNS[level])
@@ -198,17 +201,11 @@ def train_run(task: dict[str, Any]) -> dict[str, Any]:
     return {**task, "curve": curve, "train_s": time.perf_counter() - start}
 
 
-def _write_atomic(path: pathlib.Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    with os.fdopen(fd, "w") as file:
-        file.write(text)
-    os.replace(tmp, path)
-
-
 def _run_and_store(task: dict[str, Any]) -> str:
     record = train_run(task)
-    _write_atomic(pathlib.Path(task["path"]), json.dumps(record, indent=1))
+    path = pathlib.Path(task["path"])
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_atomic(path, json.dumps(record, indent=1))
     return task["path"]
 
 
@@ -464,8 +461,9 @@ def main(argv: list[str] | None = None) -> None:
         }
     out = pathlib.Path(args.out)
     page = render(records, refs, argv, out)
-    _write_atomic(out, page)
-    _write_atomic(out.with_suffix(".json"), json.dumps({"runs": records, "references": refs}, indent=1))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    write_atomic(out, page)
+    write_atomic(out.with_suffix(".json"), json.dumps({"runs": records, "references": refs}, indent=1))
     print(page)
 
 

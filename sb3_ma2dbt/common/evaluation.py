@@ -24,9 +24,11 @@ It does not import the RL Zoo: the benchmarks need no extra.
 
 from __future__ import annotations
 
+import contextlib
 import inspect
+import random
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -51,6 +53,7 @@ __all__ = [
     "evaluate_batch",
     "model_batch_act",
     "play",
+    "preserved_rng",
     "random_batch_act",
     "t_interval",
 ]
@@ -311,6 +314,24 @@ def episode_means(results: Sequence[EpisodeResult], keys: Iterable[str]) -> dict
     :return: key → mean
     """
     return {key: float(np.mean([r.values[key] for r in results])) for key in keys}
+
+
+# ---------------------------------------------------------------------------------------------- random state
+@contextlib.contextmanager
+def preserved_rng() -> Iterator[None]:
+    """Restore Python's, numpy's and torch's global random state after the block.
+
+    :func:`evaluate_actor` reseeds torch and numpy at each episode; without this, every
+    training run would continue after its first learning-curve point from the same random state, whatever
+    its seed.
+    """
+    state = random.getstate(), np.random.get_state(), th.get_rng_state()
+    try:
+        yield
+    finally:
+        random.setstate(state[0])
+        np.random.set_state(state[1])
+        th.set_rng_state(state[2])
 
 
 # ---------------------------------------------------------------------------------------------- batched episodes

@@ -8,7 +8,9 @@ points").
 from __future__ import annotations
 
 import json
+import os
 import pathlib
+import uuid
 import zipfile
 from typing import Any
 
@@ -125,3 +127,22 @@ class RefuseForeignZips:
             force_reset=force_reset,
             **kwargs,
         )
+
+
+#: The mark in the name of a file being written (a reader that finds one knows it is partial).
+TMP_MARK = ".tmp-"
+
+
+def write_atomic(path: pathlib.Path, text: str) -> None:
+    """Write a file so that readers see the old one or the whole new one, never a part.
+
+    :param path: the file (its folder must exist)
+    :param text: its content
+    """
+    path = pathlib.Path(path)
+    tmp = path.with_name(f".{path.name}{TMP_MARK}{os.getpid()}-{uuid.uuid4().hex[:8]}")
+    with open(tmp, "w") as f:
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)

@@ -22,25 +22,26 @@ import csv
 import io
 import json
 import os
-import random
 import shutil
 import tempfile
 import time
 import uuid
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from functools import cache
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
-import numpy as np
 import torch as th
 import yaml
 from gymnasium import spaces
 from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_ma2dbt import registry
+from sb3_ma2dbt.common.evaluation import preserved_rng
+from sb3_ma2dbt.common.save_util import TMP_MARK as _TMP_MARK
+from sb3_ma2dbt.common.save_util import write_atomic
 from sb3_ma2dbt.evaluate import EpisodeResult, ModelActor, PolicyResult, evaluate_actor
 from sb3_ma2dbt.info import system_info
 from sb3_ma2dbt.zoo import CONFIG_DIR, ZooInputError, build_model, check_hyperparameters, check_policy_kwargs, register
@@ -75,7 +76,6 @@ CURVE_JSON = "curve.json"
 CURVE_CSV = "curve.csv"
 MODEL = "model.zip"
 SUMMARY = "summary.csv"
-_TMP_MARK = ".tmp-"
 #: Action spaces SB3's PPO takes (its ``supported_action_spaces``).
 _PPO_SPACES = (spaces.Box, spaces.Discrete, spaces.MultiDiscrete, spaces.MultiBinary)
 
@@ -270,23 +270,6 @@ def make_tasks(spec: ExperimentSpec, scale: float = 1.0) -> list[RunTask]:
 
 
 # ---------------------------------------------------------------------------------------------- evaluation
-@contextlib.contextmanager
-def preserved_rng() -> Iterator[None]:
-    """Restore Python's, numpy's and torch's global random state after the block.
-
-    :func:`~sb3_ma2dbt.evaluate.evaluate_actor` reseeds torch and numpy at each episode; without this, every
-    training run would continue after its first learning-curve point from the same random state, whatever
-    its seed.
-    """
-    state = random.getstate(), np.random.get_state(), th.get_rng_state()
-    try:
-        yield
-    finally:
-        random.setstate(state[0])
-        np.random.set_state(state[1])
-        th.set_rng_state(state[2])
-
-
 def _evaluate(model: Any, env: gym.Env, seeds: Sequence[int], deterministic: bool) -> tuple[list[EpisodeResult], bool]:
     """Episodes on ``seeds`` with the env's masks where the model takes them; ``(episodes, masked)``."""
     actor = ModelActor(model, deterministic=deterministic)
@@ -350,20 +333,6 @@ class LearningCurve(BaseCallback):
 
 
 # ---------------------------------------------------------------------------------------------- files
-def write_atomic(path: Path, text: str) -> None:
-    """Write a file so that readers see the old one or the whole new one, never a part.
-
-    :param path: the file
-    :param text: its content
-    """
-    tmp = path.with_name(f".{path.name}{_TMP_MARK}{os.getpid()}-{uuid.uuid4().hex[:8]}")
-    with open(tmp, "w") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-
-
 def _write_curve(folder: Path, points: list[dict[str, Any]]) -> None:
     (folder / CURVE_JSON).write_text(json.dumps({"points": points}, indent=1) + "\n")
     columns = sorted({key for p in points for key in p["summary"]})
