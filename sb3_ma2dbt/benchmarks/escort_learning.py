@@ -231,7 +231,7 @@ def _curves(records: list[dict[str, Any]], mode: str, key: str) -> tuple[np.ndar
 
 
 def plot_level(level: str, records: list[dict[str, Any]], refs: dict[str, dict[str, list[float]]], path: pathlib.Path) -> None:
-    """One PNG per level: the mean over seeds and its 95% t-interval against team-steps, random and scripted.
+    """One PNG per level: each seed, the mean over seeds and (3+ seeds) its 95% t-interval, random and scripted.
 
     :param level: the level
     :param records: its runs
@@ -249,13 +249,17 @@ def plot_level(level: str, records: list[dict[str, Any]], refs: dict[str, dict[s
         for mode, color in (("sampled", "C0"), ("deterministic", "C2")):
             steps, values = _curves(records, mode, key)
             mean = values.mean(0)
-            half = np.array([t_interval(values[:, i])[1] for i in range(values.shape[1])])
-            ax.plot(steps, mean, color=color, label=f"MA2DBT ({mode})")
-            if np.all(np.isfinite(half)):  # an interval needs two seeds
-                ax.fill_between(steps, mean - half, mean + half, color=color, alpha=0.2)
+            ax.plot(steps, mean, color=color, linewidth=2, label=f"MA2DBT ({mode}), mean")
+            for seed_values in values:  # every seed, thin
+                ax.plot(steps, seed_values, color=color, linewidth=0.7, alpha=0.4)
+            if len(values) >= 3:  # a t-interval over two seeds is too wide to show anything
+                half = np.array([t_interval(values[:, i])[1] for i in range(values.shape[1])])
+                ax.fill_between(steps, mean - half, mean + half, color=color, alpha=0.15)
         for name, color in (("random", "C7"), ("scripted", "C3")):
             ax.axhline(float(np.mean(refs[name][key])), color=color, linestyle="--", label=name)
         ax.set_title(f"{level}: {METRICS[key]}")
+        if key in ("success", "completion"):
+            ax.set_ylim(-0.05, 1.05)
         ax.set_xlabel("team-steps")
     axes[0].legend(fontsize=7)
     fig.tight_layout()
@@ -277,7 +281,7 @@ def _goal_line(level: str, finals: dict[str, list[float]], refs: dict[str, dict[
         what = f"{key} ≥ {SCRIPTED_SHARE:.0%} of the scripted policy's = {target:.2f}"
     else:
         what = f"{key} ≥ {target:.2f}"
-    budget_note = "" if budget <= goal_budget else f" (this run's budget {budget:,} exceeds the goal's {goal_budget:,})"
+    budget_note = "" if budget <= 1.01 * goal_budget else f" (this run's budget {budget:,} exceeds the goal's {goal_budget:,})"
     if not np.isfinite(half):
         verdict = f"not decided with one seed (goal {'reached' if mean >= target else 'not reached'} by its mean)"
     elif mean - half >= target:
@@ -291,8 +295,22 @@ def _goal_line(level: str, finals: dict[str, list[float]], refs: dict[str, dict[
     return f"Goal: {what} within {goal_budget:,} team-steps{budget_note}. {measured}: {verdict}."
 
 
+def _cpu_model() -> str:
+    try:
+        for line in pathlib.Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
 def render(
-    records: list[dict[str, Any]], refs: dict[str, dict[str, dict[str, list[float]]]], argv: list[str], out: pathlib.Path
+    records: list[dict[str, Any]],
+    refs: dict[str, dict[str, dict[str, list[float]]]],
+    argv: list[str],
+    out: pathlib.Path,
+    note: str = "",
 ) -> str:
     """The results page (and its PNGs beside ``out``).
 
@@ -300,6 +318,7 @@ def render(
     :param refs: level → ``random`` / ``scripted`` evaluations
     :param argv: the command line that produced the runs
     :param out: the page's path
+    :param note: a paragraph about these runs (printed under the title)
     :return: the page
     """
     import sb3_ma2dbt
@@ -311,10 +330,11 @@ def render(
         "Produced by `python -m sb3_ma2dbt.benchmarks.escort_learning` "
         f"(this page: `python -m sb3_ma2dbt.benchmarks.escort_learning {' '.join(argv)}`).",
         "",
-        f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, no GPU; Python "
+        f"Machine: {_cpu_model()}, {os.cpu_count()} cores, no GPU; Python "
         f"{platform.python_version()}, sb3_ma2dbt {sb3_ma2dbt.__version__}; date {datetime.date.today()}. "
         "Each run: one worker process, one torch thread.",
         "",
+        *([note, ""] if note else []),
         "Evaluation: one episode per evaluation seed (1,000,000 + j, never a training seed), action masks on; "
         "*sampled* = the stochastic policy PPO trains, *deterministic* = the most likely option per token. "
         "Entries: mean over training seeds ± the half-width of the 95% t-interval; each seed's value is the mean "
@@ -348,7 +368,13 @@ def render(
             cells = [f"{np.mean(refs[level][name][key]):.2f}" for key in COLUMNS[level]]
             lines.append(f"| {name} (mean over episodes) | – | " + " | ".join(cells) + " |")
         finals = {key: list(_curves(runs, "sampled", key)[1][:, -1]) for key in METRICS}
-        lines += ["", _goal_line(level, finals, refs[level], budget), ""]
+        goal_key = GOALS[level][0]
+        steps, values = _curves(runs, "sampled", goal_key)
+        per_seed = ", ".join(
+            f"seed {r['seed']}: {v[-1]:.2f} (peak {v.max():.2f} at {steps[int(v.argmax())]:,})" for r, v in zip(runs, values)
+        )
+        lines += ["", f"Per seed, {METRICS[goal_key]} of the sampled policy at the end of training: {per_seed}.", ""]
+        lines += [_goal_line(level, finals, refs[level], budget), ""]
         plot_level(level, runs, refs[level], out.parent / f"{out.stem}_{level}.png")
     return "\n".join(lines) + "\n"
 
@@ -399,6 +425,7 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--runs", default="logs/escort_learning", help="folder of the finished runs (resumable)")
     parser.add_argument("--out", default=str(DEFAULT_OUT), help="the page (PNGs and the raw JSON beside it)")
     parser.add_argument("--render-only", action="store_true", help="render the page from the finished runs")
+    parser.add_argument("--note", default="", help="a paragraph about the runs, printed on the page")
     return parser
 
 
@@ -460,7 +487,9 @@ def main(argv: list[str] | None = None) -> None:
             "scripted": evaluate_scripted(level, episodes, kwargs),
         }
     out = pathlib.Path(args.out)
-    page = render(records, refs, argv, out)
+    shown = [a for i, a in enumerate(argv) if a != "--note" and (i == 0 or argv[i - 1] != "--note")]
+    shown = [a for a in shown if not a.startswith("--note=") and a != "--render-only"]
+    page = render(records, refs, shown, out, note=args.note)
     out.parent.mkdir(parents=True, exist_ok=True)
     write_atomic(out, page)
     write_atomic(out.with_suffix(".json"), json.dumps({"runs": records, "references": refs}, indent=1))
