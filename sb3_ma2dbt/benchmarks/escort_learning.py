@@ -12,9 +12,11 @@ same evaluation episodes.
 Hyperparameters are MA2DBT's constructor defaults unless ``--hyperparams key:value ...`` overrides them (the
 page states what ran). Each (level, seed) run is a worker process with one torch thread (``--workers``) and
 writes its final model ``<runs>/<level>/seed_<s>.zip`` and then ``<runs>/<level>/seed_<s>.json`` atomically
-when it finishes, so an interrupted benchmark resumes
-where it stopped; the page (``docs/results/escort_learning.md``), its PNG per level and the raw curves
-(``docs/results/escort_learning.json``) are rendered from those files (``--render-only`` re-renders them).
+when it finishes, so an interrupted benchmark resumes where it stopped. SB3's training diagnostics of every
+update (``train/approx_kl``, ``train/approx_kl_joint``, ``train/clip_fraction``, ``train/entropy_loss``, ...) go
+to ``<runs>/<level>/seed_<s>_train/progress.csv``. The page (``docs/results/escort_learning.md``), its PNG per
+level and the raw curves (``docs/results/escort_learning.json``) are rendered from those files
+(``--render-only`` re-renders them).
 
 Goals (issue 14, ≥ 3 seeds, held-out seeds): recon success ≥ 0.8 within 300k team-steps; jam3 and jam6
 completion ≥ 80% of the scripted policy's; full completion ≥ 0.35 (the thesis' MA2DBT) at ≤ 2M team-steps.
@@ -157,6 +159,7 @@ def train_run(task: dict[str, Any]) -> dict[str, Any]:
     """
     import torch as th
     from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.logger import configure
     from stable_baselines3.common.vec_env import VecMonitor
 
     from envs.escort import EscortVecEnv
@@ -169,6 +172,9 @@ def train_run(task: dict[str, Any]) -> dict[str, Any]:
     assert seed * 1000 + task["n_envs"] < EVAL_SEED, "training seeds must stay below the evaluation seeds"
     venv = VecMonitor(EscortVecEnv(task["n_envs"], seed=seed * 1000, level=level, **env_kwargs))
     model = MA2DBT("MlpPolicy", venv, seed=seed, device="cpu", **with_schedules(task["hyperparams"]))
+    # SB3's training diagnostics (approx_kl, clip_fraction, entropy, explained variance, ...) per update
+    train_log = pathlib.Path(task["path"]).with_name(f"{pathlib.Path(task['path']).stem}_train")
+    model.set_logger(configure(str(train_log), ["csv"]))
     curve: list[dict[str, Any]] = []
     start = time.perf_counter()
 
@@ -198,7 +204,7 @@ def train_run(task: dict[str, Any]) -> dict[str, Any]:
     partial = zip_path.with_name(f".{zip_path.stem}.partial.zip")
     model.save(partial)
     os.replace(partial, zip_path)  # the final policy, whole or not at all (before the JSON that marks the run done)
-    return {**task, "curve": curve, "train_s": time.perf_counter() - start}
+    return {**task, "curve": curve, "train_s": time.perf_counter() - start, "train_log": str(train_log / "progress.csv")}
 
 
 def _run_and_store(task: dict[str, Any]) -> str:

@@ -35,6 +35,21 @@ DEFAULT_TOTAL_TIMESTEPS = 100_000
 _VALUE_LOSSES = ("huber", "mse")
 
 
+def approx_kl(log_ratio: th.Tensor) -> tuple[float, float]:
+    """Schulman's k3 estimate of KL(π_old ‖ π), per token and for the team's joint action.
+
+    With ``r = π(a|s) / π_old(a|s)`` for actions sampled from π_old, ``E[(r − 1) − log r]`` is the KL; the
+    joint action's log-ratio is the sum of its tokens' (the decoder draws each token given the earlier ones).
+
+    :param log_ratio: ``log π − log π_old`` of the taken tokens, shape ``(B, L)``
+    :return: the estimate averaged over the ``B·L`` tokens, and over the ``B`` team-steps of the summed ratio
+    """
+    joint = log_ratio.sum(dim=-1)  # (B,)
+    per_token = th.mean(th.expm1(log_ratio) - log_ratio)
+    per_step = th.mean(th.expm1(joint) - joint)
+    return float(per_token), float(per_step)
+
+
 class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
     """Multi-Agent Multi-Action DeLighT Baseline Transformer (MA2DBT).
 
@@ -65,6 +80,10 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
     :param huber_delta: δ of the Huber value loss
     :param max_grad_norm: gradient clipping norm
     :param target_kl: early-stop an update when the approximate KL exceeds 1.5 × this (None: never)
+    :param kl_over: what ``target_kl`` bounds: ``"token"`` (SB3's estimator averaged over every token, the
+        default) or ``"joint"`` (the KL of the team's whole composite action, i.e. the per-token log-ratios summed
+        over the L tokens of a team-step before the estimator: per-token clipping (eq. 14) bounds each token's
+        ratio, not their product)
     :param baseline: the per-token advantage X̂ (section III.C): ``"gae"`` (V only, the default),
         ``"q_minus_v"`` (eq. 18), ``"counterfactual"`` (eq. 19, the paper's form), ``"counterfactual_prefix"``
         (eq. 19 with Q conditioned on the earlier tokens: unbiased for an autoregressive policy) or
@@ -115,6 +134,7 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         huber_delta: float = 10.0,
         max_grad_norm: float = 10.0,
         target_kl: float | None = None,
+        kl_over: str = "token",
         baseline: str = "gae",
         critic_learning_rate: float = 1e-4,
         critic_lambda: float = 0.8,
@@ -181,7 +201,10 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         self.normalize_advantage = normalize_advantage
         self.value_loss = value_loss
         self.huber_delta = huber_delta
+        if kl_over not in ("token", "joint"):
+            raise ValueError(f"kl_over must be 'token' or 'joint', got {kl_over!r}")
         self.target_kl = target_kl
+        self.kl_over = kl_over
         self.baseline = baseline
         self.critic_learning_rate = critic_learning_rate
         self.critic_lambda = critic_lambda
@@ -456,6 +479,7 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         clip_range_vf = None if self.clip_range_vf is None else self.clip_range_vf(self._current_progress_remaining)  # type: ignore[operator]
 
         entropy_losses, pg_losses, value_losses, clip_fractions, approx_kl_divs = [], [], [], [], []
+        joint_kl_divs: list[float] = []
         critic_losses: list[float] = []
         advantages_all = self.rollout_buffer.token_advantages
         value_norm = self.policy.value_norm if self.policy.use_value_norm else None
@@ -465,7 +489,7 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         continue_training = True
         loss = th.zeros(())
         for epoch in range(self.n_epochs):
-            approx_kl_divs = []
+            approx_kl_divs, joint_kl_divs = [], []
             for data in self.rollout_buffer.get(self.batch_size):
                 values, log_prob, entropy = self.policy.evaluate_actions(data.observations, data.actions, data.action_masks)
                 advantages = data.advantages  # (B, L), detached: computed from the rollout
@@ -494,13 +518,14 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
                 entropy_losses.append(entropy_loss.item())
                 clip_fractions.append(th.mean((th.abs(ratio - 1) > clip_range).float()).item())
                 with th.no_grad():
-                    log_ratio = log_prob - data.old_log_prob
-                    approx_kl_div = th.mean((th.exp(log_ratio) - 1) - log_ratio).cpu().numpy()
+                    approx_kl_div, joint_kl_div = approx_kl(log_prob - data.old_log_prob)
                     approx_kl_divs.append(approx_kl_div)
-                if self.target_kl is not None and approx_kl_div > 1.5 * self.target_kl:
+                    joint_kl_divs.append(joint_kl_div)
+                kl = joint_kl_div if self.kl_over == "joint" else approx_kl_div
+                if self.target_kl is not None and kl > 1.5 * self.target_kl:
                     continue_training = False
                     if self.verbose >= 1:
-                        print(f"Early stopping at step {epoch} due to reaching max kl: {approx_kl_div:.2f}")
+                        print(f"Early stopping at step {epoch} due to reaching max kl ({self.kl_over}): {kl:.2f}")
                     break
 
                 self.policy.optimizer.zero_grad()
@@ -518,6 +543,8 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         self.logger.record("train/policy_gradient_loss", np.mean(pg_losses))
         self.logger.record("train/value_loss", np.mean(value_losses))
         self.logger.record("train/approx_kl", np.mean(approx_kl_divs))
+        self.logger.record("train/approx_kl_joint", np.mean(joint_kl_divs))
+        self.logger.record("train/n_epochs_done", epoch + 1 if continue_training else epoch)
         self.logger.record("train/clip_fraction", np.mean(clip_fractions))
         self.logger.record("train/loss", loss.item())
         self.logger.record("train/explained_variance", explained_var)
