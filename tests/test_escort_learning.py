@@ -63,3 +63,51 @@ def test_linear_schedules_like_the_zoo():
     assert schedule(1.0) == pytest.approx(1e-3) and schedule(0.25) == pytest.approx(2.5e-4) and schedule(0.0) == 0.0
     with pytest.raises(ValueError, match="lin_"):
         bench.with_schedules({"learning_rate": "1e-3"})
+
+
+def test_an_interrupted_run_resumes_from_its_last_evaluation_point(tmp_path, monkeypatch):
+    path = tmp_path / "recon" / "seed_0.json"
+    task = {
+        "level": "recon",
+        "seed": 0,
+        "budget": 384,
+        "eval_every": 128,
+        "eval_episodes": 1,
+        "n_envs": 2,
+        "hyperparams": {"n_steps": 64, "batch_size": 64, "learning_rate": "lin_1e-3", "policy_kwargs": {"d_model": 16}},
+        "env_kwargs": {"max_cycles": 40},
+        "path": str(path),
+    }
+    evaluate, calls = bench.evaluate, []
+
+    def interrupted(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 5:  # the point at 256 team-steps: the last checkpoint is the one at 128
+            raise KeyboardInterrupt
+        return evaluate(*args, **kwargs)
+
+    monkeypatch.setattr(bench, "evaluate", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        bench.train_run(task)
+    checkpoint, progress = bench._checkpoint_paths(path)
+    assert checkpoint.is_file() and not path.exists()
+    before = json.loads(progress.read_text())["curve"]
+    assert [row["team_steps"] for row in before] == [0, 128]
+
+    monkeypatch.setattr(bench, "evaluate", evaluate)
+    bench._run_and_store(task)
+    record = json.loads(path.read_text())
+    assert [row["team_steps"] for row in record["curve"]] == [0, 128, 256, 384]
+    assert record["curve"][:2] == before and record["resumed_at"] == [128]
+    assert not checkpoint.exists() and not progress.exists()
+    # The linear schedule goes on over the whole budget: after the first rollout of the resumed part
+    # (256 team-steps done of 384) the learning rate is 1e-3 · (1 − 256/384), not restarted.
+    log = (path.parent / "seed_0_train" / "resumed_at_128" / "progress.csv").read_text().splitlines()
+    header, first = log[0].split(","), log[1].split(",")
+    rates = [
+        float(row.split(",")[header.index("train/learning_rate")])
+        for row in log[1:]
+        if row.split(",")[header.index("train/learning_rate")]
+    ]
+    assert rates[0] == pytest.approx(1e-3 * (1 - 256 / 384))
+    assert int(float(first[header.index("time/total_timesteps")])) >= 256

@@ -171,12 +171,29 @@ def train_run(task: dict[str, Any]) -> dict[str, Any]:
     env_kwargs = dict(task["env_kwargs"])
     assert seed * 1000 + task["n_envs"] < EVAL_SEED, "training seeds must stay below the evaluation seeds"
     venv = VecMonitor(EscortVecEnv(task["n_envs"], seed=seed * 1000, level=level, **env_kwargs))
-    model = MA2DBT("MlpPolicy", venv, seed=seed, device="cpu", **with_schedules(task["hyperparams"]))
-    # SB3's training diagnostics (approx_kl, clip_fraction, entropy, explained variance, ...) per update
-    train_log = pathlib.Path(task["path"]).with_name(f"{pathlib.Path(task['path']).stem}_train")
-    model.set_logger(configure(str(train_log), ["csv"]))
+    run_path = pathlib.Path(task["path"])
+    checkpoint, partial_record = _checkpoint_paths(run_path)
     curve: list[dict[str, Any]] = []
-    start = time.perf_counter()
+    resumed_at: list[int] = []
+    elapsed = 0.0
+    if checkpoint.exists() and partial_record.exists():
+        saved = json.loads(partial_record.read_text())
+        if all(saved.get(k) == v for k, v in task.items() if k != "path"):
+            # An interrupted run goes on from its last evaluation point: weights, optimizer, value statistics
+            # and team-step count from the checkpoint; the envs start fresh episodes, so the continuation is
+            # not bit-identical to an uninterrupted run (the record says where it resumed).
+            model = MA2DBT.load(checkpoint, env=venv, device="cpu")
+            curve, resumed_at, elapsed = saved["curve"], [*saved.get("resumed_at", []), model.num_timesteps], saved["train_s"]
+            print(f"[{level} seed {seed}] resuming at {model.num_timesteps:,} team-steps", flush=True)
+    if not curve:
+        model = MA2DBT("MlpPolicy", venv, seed=seed, device="cpu", **with_schedules(task["hyperparams"]))
+    # SB3's training diagnostics (approx_kl, clip_fraction, entropy, explained variance, ...) per update; a resumed
+    # run logs beside the first part rather than over it
+    train_log = run_path.with_name(f"{run_path.stem}_train")
+    if resumed_at:
+        train_log = train_log / f"resumed_at_{resumed_at[-1]}"
+    model.set_logger(configure(str(train_log), ["csv"]))
+    start = time.perf_counter() - elapsed
 
     def point() -> None:
         row: dict[str, Any] = {"team_steps": int(model.num_timesteps), "wall_s": time.perf_counter() - start}
@@ -188,6 +205,11 @@ def train_run(task: dict[str, Any]) -> dict[str, Any]:
         curve.append(row)
         shown = ", ".join(f"{key} {row['sampled'][key]:.2f}" for key in COLUMNS[level])
         print(f"[{level} seed {seed}] {row['team_steps']:,} team-steps, {row['wall_s']:.0f} s: {shown}", flush=True)
+        # The checkpoint, then the curve that names it: a run stopped here resumes from this point.
+        model.save(checkpoint.with_name(f".{checkpoint.stem}.partial.zip"))
+        os.replace(checkpoint.with_name(f".{checkpoint.stem}.partial.zip"), checkpoint)
+        progress = {**task, "curve": curve, "resumed_at": resumed_at, "train_s": time.perf_counter() - start}
+        write_atomic(partial_record, json.dumps(progress, indent=1))
 
     class Every(BaseCallback):
         def _on_step(self) -> bool:
@@ -195,16 +217,27 @@ def train_run(task: dict[str, Any]) -> dict[str, Any]:
                 point()
             return True
 
-    point()  # the untrained policy
-    model.learn(task["budget"], callback=Every())
+    if not curve:
+        point()  # the untrained policy
+    model.learn(task["budget"] - model.num_timesteps, callback=Every(), reset_num_timesteps=not resumed_at)
     if curve[-1]["team_steps"] != model.num_timesteps:
         point()
-    zip_path = pathlib.Path(task["path"]).with_suffix(".zip")
+    zip_path = run_path.with_suffix(".zip")
     zip_path.parent.mkdir(parents=True, exist_ok=True)
     partial = zip_path.with_name(f".{zip_path.stem}.partial.zip")
     model.save(partial)
     os.replace(partial, zip_path)  # the final policy, whole or not at all (before the JSON that marks the run done)
-    return {**task, "curve": curve, "train_s": time.perf_counter() - start, "train_log": str(train_log / "progress.csv")}
+    record = {**task, "curve": curve, "train_s": time.perf_counter() - start, "train_log": str(train_log / "progress.csv")}
+    return {**record, "resumed_at": resumed_at}
+
+
+def _checkpoint_paths(run_path: pathlib.Path) -> tuple[pathlib.Path, pathlib.Path]:
+    """Where an unfinished run keeps its last checkpoint and its curve so far.
+
+    :param run_path: the finished run's JSON path
+    :return: the checkpoint zip and the partial record
+    """
+    return run_path.with_name(f"{run_path.stem}.checkpoint.zip"), run_path.with_name(f"{run_path.stem}.progress.json")
 
 
 def _run_and_store(task: dict[str, Any]) -> str:
@@ -212,6 +245,8 @@ def _run_and_store(task: dict[str, Any]) -> str:
     path = pathlib.Path(task["path"])
     path.parent.mkdir(parents=True, exist_ok=True)
     write_atomic(path, json.dumps(record, indent=1))
+    for leftover in _checkpoint_paths(path):  # the run is whole: its resume point is no longer needed
+        leftover.unlink(missing_ok=True)
     return task["path"]
 
 
