@@ -25,3 +25,15 @@ def test_the_page_has_every_cell_and_judges_the_one_thread_rows():
     met = threads.render(_args(), [(1, "none", 10.0, 10.0, 10.0, [10.0]), (1, "python", 12.0, 12.0, 12.0, [12.0])], 0.1, [])
     assert "Goal met: the worst slowdown with 1 thread is 1.20x" in met
     assert "No verdict" in threads.render(_args(), [(2, "none", 1.0, 1.0, 1.0, [1.0])], 0.1, [])
+
+
+def test_main_writes_its_page_into_a_new_folder(tmp_path, monkeypatch):
+    """``main`` ends with ``write_page``: the folders of ``--out`` are made (no training: the runs are faked)."""
+    times = {"none": 10.0, "python": 15.0}
+    monkeypatch.setattr(threads, "timed_run", lambda args, n_threads, competitor: times[competitor])
+    out = tmp_path / "new" / "folder" / "threads.md"
+    argv = ["--threads", "1", "--competitors", "none", "python", "--timesteps", "150", "--repeats", "1", "--out", str(out)]
+    threads.main(argv)
+    page = out.read_text()
+    assert "| 1 | python | 15.0 | 15.0 | 15.0 | 10 | 1.50x |" in page  # 150 team-steps in 15 s
+    assert "Goal met: the worst slowdown with 1 thread is 1.50x" in page

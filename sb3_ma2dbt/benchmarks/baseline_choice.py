@@ -15,7 +15,6 @@ seeds separate from training.
 from __future__ import annotations
 
 import argparse
-import pathlib
 import time
 from typing import Any
 
@@ -25,6 +24,7 @@ from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_ma2dbt.benchmarks.toy_learning import evaluate, make_model, random_returns
 from sb3_ma2dbt.common.evaluation import Actor, ModelActor, RandomActor, episode_means, play
+from sb3_ma2dbt.common.save_util import write_page
 from sb3_ma2dbt.info import markdown
 from sb3_ma2dbt.ma2dbt import MA2DBT
 from sb3_ma2dbt.ma2dbt.baselines import BASELINES
@@ -96,9 +96,7 @@ policy takes each sub-action uniformly among the options its mask allows (`Rando
 
 {markdown()}
 """
-    out = pathlib.Path(args.out or "docs/results/baseline_choice_escort.md")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(page)
+    out = write_page(args.out or "docs/results/baseline_choice_escort.md", page)
     print(f"wrote {out}")
 
 
@@ -155,9 +153,7 @@ episodes on seeds 10000–10019.
 
 {markdown()}
 """
-    out = pathlib.Path(args.out or "docs/results/baseline_choice.md")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(page)
+    out = write_page(args.out or "docs/results/baseline_choice.md", page)
     print(f"wrote {out}")
 
 

@@ -16,7 +16,6 @@ seeds, and a 95 % t interval of the mean. Hyperparameters are fixed below, not t
 from __future__ import annotations
 
 import argparse
-import pathlib
 import statistics
 import sys
 import time
@@ -27,6 +26,7 @@ import torch as th
 
 import envs  # noqa: F401  (registers the env ids)
 from sb3_ma2dbt.common.evaluation import Actor, ModelActor, RandomActor, episode_means, play, t_interval
+from sb3_ma2dbt.common.save_util import write_page
 from sb3_ma2dbt.info import markdown
 from sb3_ma2dbt.ippo import IPPO
 from sb3_ma2dbt.ma2dbt import MA2DBT
@@ -175,9 +175,7 @@ without a penalty); Fire Fighter's returns are minus the summed fire levels over
 
 {markdown()}
 """
-    out = pathlib.Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(page)
+    out = write_page(args.out, page)
     print(f"wrote {out}")
 
 

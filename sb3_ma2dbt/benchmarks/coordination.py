@@ -10,7 +10,6 @@ separate from the training seeds). Writes ``docs/results/coordination.md``.
 from __future__ import annotations
 
 import argparse
-import pathlib
 import time
 
 import numpy as np
@@ -21,6 +20,7 @@ from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_ma2dbt import MA2DBT
 from sb3_ma2dbt.common.evaluation import ModelActor, play
+from sb3_ma2dbt.common.save_util import write_page
 from sb3_ma2dbt.info import markdown
 
 EVAL_SEEDS = range(10_000, 10_020)
@@ -121,9 +121,7 @@ MA2DBT: d_model 32, 1 block, default hyperparameters otherwise (baseline `gae`).
 
 {markdown()}
 """
-    out = pathlib.Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(page)
+    out = write_page(args.out, page)
     print(f"wrote {out}")
 
 

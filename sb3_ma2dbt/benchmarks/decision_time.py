@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import pathlib
 import statistics
 import time
 
@@ -29,6 +28,7 @@ from stable_baselines3.common.utils import FloatSchedule
 
 from sb3_ma2dbt.common.fast_decode import load_library
 from sb3_ma2dbt.ma2dbt.policies import TeamTransformerPolicy
+from sb3_ma2dbt.common.save_util import write_page
 from sb3_ma2dbt.info import markdown
 
 NVEC = [5, 3, 3, 7, 4, 3]
@@ -257,9 +257,7 @@ at batch 1 and 22.53 ms at batch 16 (DeLighT, split, same command).
 
 {markdown()}
 """
-    out = pathlib.Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(page)
+    out = write_page(args.out, page)
     print(f"wrote {out}")
 
 

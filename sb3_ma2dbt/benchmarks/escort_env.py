@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import pathlib
 import statistics
 import subprocess
 import sys
@@ -31,6 +30,7 @@ import numpy as np
 import torch
 
 from sb3_ma2dbt.common.evaluation import MEASURED, ScriptedActor, bootstrap_ci, play
+from sb3_ma2dbt.common.save_util import write_page
 from sb3_ma2dbt.info import markdown
 
 
@@ -295,9 +295,7 @@ and builds the batch outputs from arrays the C code writes in place; the state c
 
 {markdown()}
 """
-    out = pathlib.Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(page)
+    out = write_page(args.out, page)
     print(f"wrote {out}")
     return page
 

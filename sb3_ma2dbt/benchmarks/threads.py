@@ -23,7 +23,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import pathlib
 import statistics
 import subprocess
 import sys
@@ -119,10 +118,11 @@ def main(argv: list[str] | None = None) -> None:
                 f"(min {min(times):.1f}, max {max(times):.1f}), slowdown {medians[competitor] / medians['none']:.2f}x",
                 flush=True,
             )
+    from sb3_ma2dbt.common.save_util import write_page
+
     page = render(args, rows, load, argv)
     print(page)
-    pathlib.Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    pathlib.Path(args.out).write_text(page)
+    write_page(args.out, page)
 
 
 def render(args: argparse.Namespace, rows: list, load: float, argv: list[str] | None) -> str:

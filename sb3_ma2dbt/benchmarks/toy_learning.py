@@ -22,7 +22,6 @@ from __future__ import annotations
 import argparse
 import json
 import multiprocessing
-import pathlib
 import resource
 import statistics
 import subprocess
@@ -39,6 +38,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 from sb3_ma2dbt import MA2DBT, MAT
 from sb3_ma2dbt.common.evaluation import ModelActor, RandomActor, play, t_interval
+from sb3_ma2dbt.common.save_util import write_page
 from sb3_ma2dbt.info import markdown
 
 __all__ = [
@@ -425,9 +425,7 @@ Peak RSS is the process's maximum resident memory (imports included; the value a
 
 {markdown()}
 """
-    out = pathlib.Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(page)
+    out = write_page(args.out, page)
     print(f"wrote {out} ({total_min:.1f} min)")
 
 

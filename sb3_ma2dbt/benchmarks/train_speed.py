@@ -346,6 +346,7 @@ def main(argv: list[str] | None = None) -> None:
         before = "\n".join(lines)
         print(before)
 
+    from sb3_ma2dbt.common.save_util import write_page
     from sb3_ma2dbt.info import markdown
 
     command = "python -m sb3_ma2dbt.benchmarks.train_speed " + " ".join(sys.argv[1:] if argv is None else argv)
@@ -396,9 +397,7 @@ team-steps per run, first iteration dropped. The agents vary at {args.envs[len(a
 
 {markdown()}
 """
-    out = pathlib.Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(page)
+    out = write_page(args.out, page)
     print(f"wrote {out}")
 
 

@@ -1,8 +1,9 @@
-"""Refusing a zip saved by another algorithm (loading it would silently run the wrong algorithm).
+"""Refusing a zip saved by another algorithm (loading it would silently run the wrong algorithm), and atomic writes.
 
 Every algorithm of this package stores ``algorithm_class`` (``"module.ClassName"``) in its zip's data;
 ``load`` compares it with the loading class first (``docs/sb3_integration.md``, "SB3 extension
-points").
+points"). :func:`write_atomic` writes a file that readers see whole or not at all; :func:`write_page` is it for a
+results page (its folder made first), the last step of every benchmark.
 """
 
 from __future__ import annotations
@@ -15,7 +16,16 @@ import zipfile
 from typing import Any
 
 
-__all__ = ["RefuseForeignZips", "as_zip_path", "check_saved_algorithm", "saved_algorithm", "saved_value"]
+__all__ = [
+    "TMP_MARK",
+    "RefuseForeignZips",
+    "as_zip_path",
+    "check_saved_algorithm",
+    "saved_algorithm",
+    "saved_value",
+    "write_atomic",
+    "write_page",
+]
 
 
 def saved_algorithm(path: Any) -> str | None:
@@ -136,13 +146,32 @@ TMP_MARK = ".tmp-"
 def write_atomic(path: pathlib.Path, text: str) -> None:
     """Write a file so that readers see the old one or the whole new one, never a part.
 
+    A failed write leaves the old file as it was and removes its partial copy.
+
     :param path: the file (its folder must exist)
     :param text: its content
     """
     path = pathlib.Path(path)
     tmp = path.with_name(f".{path.name}{TMP_MARK}{os.getpid()}-{uuid.uuid4().hex[:8]}")
-    with open(tmp, "w") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "w") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def write_page(out: str | os.PathLike[str], text: str) -> pathlib.Path:
+    """Write a results page (Markdown, JSON, ...) atomically, making its folder first.
+
+    :param out: the page's path (missing parent folders are made)
+    :param text: its content
+    :return: the page's path
+    """
+    out = pathlib.Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    write_atomic(out, text)
+    return out
