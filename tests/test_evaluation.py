@@ -21,6 +21,7 @@ from sb3_ma2dbt.common.evaluation import (
     episode_means,
     evaluate_actor,
     play,
+    sample_std,
     t_interval,
 )
 from tests.dummy_envs import DyingEnv
@@ -45,7 +46,19 @@ def test_t_interval_by_hand_and_of_one_value():
     assert half == pytest.approx(4.302652729749462 * 1.5 / np.sqrt(3), rel=1e-12)
     assert half == 3.7262065676254954  # what baselines.interval gave before the merge
     mean, std, half = t_interval([2.0])
-    assert (mean, std) == (2.0, 0.0) and np.isnan(half)
+    assert mean == 2.0 and np.isnan(std) and np.isnan(half)  # one value: no spread (was std 0.0)
+
+
+def test_sample_std_by_hand():
+    # 2, 4, 4, 4, 5, 5, 7, 9: mean 5, squared deviations 9 + 1 + 1 + 1 + 0 + 0 + 4 + 16 = 32;
+    # sample variance 32 / 7 (ddof = 1), not the population's 32 / 8 = 4
+    assert sample_std([2, 4, 4, 4, 5, 5, 7, 9]) == pytest.approx((32 / 7) ** 0.5, rel=1e-15)
+    # -3.58, -1.98, -6.42 (docs/results/baseline_choice.md, gae): sum of squares 12.8164 + 3.9204 + 41.2164 = 57.9532,
+    # minus (sum)² / n = 11.98² / 3 = 47.840133...: 10.113066..., over n - 1 = 2 (the page's ddof = 0 gave 1.84)
+    assert sample_std(np.array([-3.58, -1.98, -6.42])) == pytest.approx(((57.9532 - 11.98**2 / 3) / 2) ** 0.5, rel=1e-12)
+    assert f"{sample_std([-3.58, -1.98, -6.42]):.2f}" == "2.25"
+    assert sample_std([0.3, 0.3]) == 0.0
+    assert np.isnan(sample_std([4.2])) and np.isnan(sample_std([]))  # one value: nan, not 0
 
 
 def test_bootstrap_is_a_direct_resampling():

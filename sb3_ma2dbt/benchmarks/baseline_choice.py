@@ -23,7 +23,7 @@ import torch as th
 from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_ma2dbt.benchmarks.toy_learning import evaluate, make_model, random_returns
-from sb3_ma2dbt.common.evaluation import Actor, ModelActor, RandomActor, episode_means, play
+from sb3_ma2dbt.common.evaluation import Actor, ModelActor, RandomActor, episode_means, play, sample_std
 from sb3_ma2dbt.common.save_util import write_page
 from sb3_ma2dbt.info import markdown
 from sb3_ma2dbt.ma2dbt import MA2DBT
@@ -66,7 +66,8 @@ def run_escort(args: argparse.Namespace) -> None:
     head = " | ".join(f"{k} (mean ± std over seeds)" for k in keys)
     lines = [f"| baseline | {head} | returns per seed | train s (mean) |", "|---|" + "---|" * (len(keys) + 2)]
     for baseline, per_seed, seconds in rows:
-        cells = " | ".join(f"{np.mean([s[k] for s in per_seed]):.3f} ± {np.std([s[k] for s in per_seed]):.3f}" for k in keys)
+        columns = {k: [s[k] for s in per_seed] for k in keys}
+        cells = " | ".join(f"{np.mean(v):.3f} ± {sample_std(v):.3f}" for v in columns.values())
         returns = ", ".join(f"{s['return']:.2f}" for s in per_seed)
         lines.append(f"| {baseline} | {cells} | {returns} | {np.mean(seconds):.0f} |")
     lines.append("| (random policy) | " + " | ".join(f"{random[k]:.3f}" for k in keys) + " | | |")
@@ -87,8 +88,8 @@ MA2DBT (DeLighT, split view, width 64, one block) with each advantage baseline o
 run, {ESCORT_N_ENVS} env copies, {ESCORT_KWARGS}; critic λ 0.8, τ 0.01; training seeds {args.seeds}.
 Evaluation: {args.eval_episodes} episodes on seeds 10000–{10_000 + args.eval_episodes - 1} (not used in training),
 stochastic actions with the env's masks; each cell is the mean over training seeds of a run's mean over episodes,
-± the standard deviation over training seeds. The return is the team reward summed over an episode. The random
-policy takes each sub-action uniformly among the options its mask allows (`RandomActor`, seed 12345).
+± the sample standard deviation (ddof = 1) over training seeds. The return is the team reward summed over an
+episode. The random policy takes each sub-action uniformly among the options its mask allows (`RandomActor`, seed 12345).
 
 {table}
 
@@ -133,7 +134,8 @@ def main(argv: list[str] | None = None) -> None:
     lines = ["| baseline | return (mean ± std over seeds) | per seed | train s (mean) |", "|---|---|---|---|"]
     for baseline, scores, seconds in rows:
         per_seed = ", ".join(f"{s:.2f}" for s in scores)
-        lines.append(f"| {baseline} | {np.mean(scores):.2f} ± {np.std(scores):.2f} | {per_seed} | {np.mean(seconds):.0f} |")
+        mean_std = f"{np.mean(scores):.2f} ± {sample_std(scores):.2f}"
+        lines.append(f"| {baseline} | {mean_std} | {per_seed} | {np.mean(seconds):.0f} |")
     lines.append(f"| (random policy) | {random:.2f} | | |")
     table = "\n".join(lines)
     print(table)
@@ -145,7 +147,7 @@ Command: `python -m sb3_ma2dbt.benchmarks.baseline_choice --env {args.env} --bud
 MA2DBT with each advantage baseline on `{args.env}` (k = 1, split view), {args.budget} decisions per run with the
 settings of `sb3_ma2dbt/benchmarks/toy_learning.py` (8 env copies, n_steps 64, batch 128, 10 epochs, lr 2e-4,
 d_model 32; critic lr 1e-4, λ 0.8, τ 0.01); training seeds {args.seeds}; evaluation: mean return of 20 stochastic
-episodes on seeds 10000–10019.
+episodes on seeds 10000–10019; ± is the sample standard deviation (ddof = 1) over training seeds.
 
 {table}
 

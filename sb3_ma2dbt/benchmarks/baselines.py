@@ -9,8 +9,8 @@ transitions of the whole team; IPPO's agent-step counter runs ``n_agents`` times
 transitions), one env, one CPU thread. Each trained model is then evaluated on ``--eval-episodes``
 episodes of the team view reset with the fixed evaluation seeds 10 000, 10 001, … (never used in
 training), stochastic actions (every policy samples as it did in training), torch seeded per episode.
-The table gives the mean over seeds of each run's mean evaluation return, ± the standard deviation over
-seeds, and a 95 % t interval of the mean. Hyperparameters are fixed below, not tuned on these seeds.
+The table gives the mean over seeds of each run's mean evaluation return, ± the sample standard deviation
+(ddof = 1) over seeds, and a 95 % t interval of the mean. Hyperparameters are fixed below, not tuned on these seeds.
 """
 
 from __future__ import annotations
@@ -152,8 +152,8 @@ Produced by `{command}` (issue 6) in {minutes:.0f} minutes of wall time.
   counter of agent-steps ran to {args.budget:,} × n_agents), one env, one CPU thread.
 - **Seeds**: training seeds {args.seeds}; every run evaluated on {args.eval_episodes} episodes reset with the
   fixed evaluation seeds {EVAL_SEED}, {EVAL_SEED + 1}, … (not used in training), **stochastic** actions.
-- **Cell**: mean over training seeds of each run's mean evaluation return ± the standard deviation over
-  seeds, the half-width of a 95 % t interval of that mean, and each seed's value. Higher is better.
+- **Cell**: mean over training seeds of each run's mean evaluation return ± the sample standard deviation
+  (ddof = 1) over seeds, the half-width of a 95 % t interval of that mean, and each seed's value. Higher is better.
 - **Settings** (fixed, not tuned on these seeds): MA2DBT, MAT, MAPPO and IPPO share PPO's
   {PPO_COMMON} with one minibatch of 256 team-steps per epoch; MA2DBT and MAT with their default
   transformer (width 64, one block; MAT = vanilla blocks and one token per agent); MAPPO with its defaults

@@ -19,7 +19,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_ma2dbt import MA2DBT
-from sb3_ma2dbt.common.evaluation import ModelActor, play
+from sb3_ma2dbt.common.evaluation import ModelActor, play, sample_std
 from sb3_ma2dbt.common.save_util import write_page
 from sb3_ma2dbt.info import markdown
 
@@ -88,7 +88,7 @@ def main(argv: list[str] | None = None) -> None:
     for algo, scores, seconds in rows:
         per_seed = ", ".join(f"{s:.3f}" for s in scores)
         hits = sum(s >= 0.99 for s in scores)
-        mean_std = f"{np.mean(scores):.3f} ± {np.std(scores):.3f}"
+        mean_std = f"{np.mean(scores):.3f} ± {sample_std(scores):.3f}"
         lines.append(f"| {algo} | {mean_std} | {per_seed} | {hits}/{len(scores)} | {np.mean(seconds):.0f} |")
     table = "\n".join(lines)
     print(table)
@@ -113,7 +113,8 @@ Command: `{command}`
 Budget {args.budget} team-steps per run on 4 DummyVecEnv copies, n_steps 16, batch 64, 10 epochs; training seeds
 {args.seeds}; evaluation: deterministic, 20 episodes on seeds 10000–10019. PPO is SB3's `PPO("MlpPolicy")`
 with independent MultiDiscrete heads over the flattened team observation (ent_coef 0.01, lr 5e-4).
-MA2DBT: d_model 32, 1 block, default hyperparameters otherwise (baseline `gae`).
+MA2DBT: d_model 32, 1 block, default hyperparameters otherwise (baseline `gae`). ± is the sample standard
+deviation (ddof = 1) over training seeds.
 
 {table}
 

@@ -11,7 +11,7 @@ the compiled step); 16 copies of ``EscortVecEnv`` >= 2x the team-steps/s of one 
 ParallelEnv (issue 13), both measured in the same run.
 
 Scripted policy: :class:`envs.escort.ScriptedPolicy` on ``--seeds`` evaluation seeds (from
-``--first-seed``, never used to tune it), every metric's mean, standard deviation and 95%
+``--first-seed``, never used to tune it), every metric's mean, sample standard deviation (ddof = 1) and 95%
 bootstrap interval of the mean. Both tables are printed and written to
 ``docs/results/escort_env.md`` with the command, the machine and the date.
 """
@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from sb3_ma2dbt.common.evaluation import MEASURED, ScriptedActor, bootstrap_ci, play
+from sb3_ma2dbt.common.evaluation import MEASURED, ScriptedActor, bootstrap_ci, play, sample_std
 from sb3_ma2dbt.common.save_util import write_page
 from sb3_ma2dbt.info import markdown
 
@@ -227,7 +227,7 @@ def main(argv: list[str] | None = None) -> str:
         rows = []
         for key, values in metrics.items():
             lo_ci, hi_ci = bootstrap_ci(values, rng)
-            rows.append(f"| {key} | {np.mean(values):.3f} | {np.std(values, ddof=1):.3f} | [{lo_ci:.3f}, {hi_ci:.3f}] |")
+            rows.append(f"| {key} | {np.mean(values):.3f} | {sample_std(values):.3f} | [{lo_ci:.3f}, {hi_ci:.3f}] |")
         table = "\n".join(["| metric | mean | std | 95% CI of the mean |", "|---|---|---|---|", *rows])
         print(table)
         scripted = f"""

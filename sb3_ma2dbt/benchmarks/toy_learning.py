@@ -37,7 +37,7 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecNormalize
 
 from sb3_ma2dbt import MA2DBT, MAT
-from sb3_ma2dbt.common.evaluation import ModelActor, RandomActor, play, t_interval
+from sb3_ma2dbt.common.evaluation import ModelActor, RandomActor, play, sample_std, t_interval
 from sb3_ma2dbt.common.save_util import write_page
 from sb3_ma2dbt.info import markdown
 
@@ -349,7 +349,7 @@ def main(argv: list[str] | None = None) -> None:
         for k in args.ks:
             rand = random_returns(env_id, k)
             rows.append((env_id, k, "random", [float(rand.mean())], [0.0], 0))
-            print(f"{env_id} k={k} random: {rand.mean():.2f} (episodes: ± {rand.std():.2f})", flush=True)
+            print(f"{env_id} k={k} random: {rand.mean():.2f} (episodes: ± {sample_std(rand):.2f})", flush=True)
             for algo in [a for a in args.algos if a != "mat" or k in args.mat_ks]:
                 budget = args.budget or CONFIGS[env_id].budget[k]
                 runs = [done[(algo, env_id, k, seed, budget)] for seed in args.seeds]
@@ -406,6 +406,7 @@ return is the summed primitive reward of one episode, so the numbers are compara
   **stochastic** policy (`predict(deterministic=False)`, torch generator seeded with {RANDOM_POLICY_SEED} first); a
   seed's score is its mean return over these {len(EVAL_SEEDS)} episodes. Random: uniformly random composite
   actions (`RandomActor`, seeded {RANDOM_POLICY_SEED}: the draws of `action_space.sample()`) on the same eval seeds.
+- "± std": the sample standard deviation (ddof = 1) over training seeds.
 - "Margin over random": the mean over seeds minus random's mean; the tests
   (`tests/test_toy_learning.py`, `pytest -m slow`) require this margin for one training seed.
 

@@ -16,8 +16,9 @@ episode of every copy of a seeded ``VecEnv`` (``EscortVecEnv(n, seed=1_000_000)`
 ``1_000_000 + i``), one batched decision per step for all copies (:func:`model_batch_act`,
 :func:`random_batch_act`). Seeding: the env is reset with each episode's seed; torch's and numpy's global
 generators (a model's sampled actions) are reseeded with it too, so that each episode is reproducible on its own,
-or, with ``generator_seed``, once before the first episode. Statistics over runs or episodes: :func:`t_interval`
-(Student's t) and :func:`bootstrap_ci` (percentile bootstrap), both 95 % intervals of the mean.
+or, with ``generator_seed``, once before the first episode. Statistics over runs or episodes: :func:`sample_std`
+(the "± std" of every benchmark page: ``ddof=1``), :func:`t_interval` (Student's t) and :func:`bootstrap_ci`
+(percentile bootstrap), both 95 % intervals of the mean.
 
 It does not import the RL Zoo: the benchmarks need no extra.
 """
@@ -55,6 +56,7 @@ __all__ = [
     "play",
     "preserved_rng",
     "random_batch_act",
+    "sample_std",
     "t_interval",
 ]
 
@@ -409,19 +411,32 @@ def evaluate_batch(act: BatchAct, venv: VecEnv) -> list[dict[str, float]]:
 
 
 # ---------------------------------------------------------------------------------------------- intervals
-def t_interval(values: Sequence[float]) -> tuple[float, float, float]:
-    """Mean, standard deviation (``ddof=1``) and the half-width of the 95 % Student's t interval of the mean.
+def sample_std(values: Sequence[float] | np.ndarray) -> float:
+    """The sample standard deviation, ``sqrt(sum((x - mean)²) / (n - 1))`` (``ddof=1``): the "± std" over seeds or
+    episodes that every benchmark reports.
 
     :param values: the sample (one value per seed, or per episode)
-    :return: ``(mean, std, half_width)``; ``(mean, 0.0, nan)`` for fewer than two values
+    :return: the standard deviation; nan for fewer than two values (one value says nothing about the spread)
+    """
+    x = np.asarray(values, dtype=np.float64).reshape(-1)
+    if len(x) < 2:
+        return float("nan")
+    return float(x.std(ddof=1))
+
+
+def t_interval(values: Sequence[float]) -> tuple[float, float, float]:
+    """Mean, standard deviation (:func:`sample_std`) and the half-width of the 95 % Student's t interval of the mean.
+
+    :param values: the sample (one value per seed, or per episode)
+    :return: ``(mean, std, half_width)``; ``(mean, nan, nan)`` for fewer than two values
     """
     from scipy import stats
 
     x = np.asarray(values, dtype=np.float64)
     mean = float(x.mean())
     if len(x) < 2:
-        return mean, 0.0, float("nan")
-    std = float(x.std(ddof=1))
+        return mean, float("nan"), float("nan")
+    std = sample_std(x)
     return mean, std, float(stats.t.ppf(0.975, len(x) - 1) * std / np.sqrt(len(x)))
 
 
