@@ -19,68 +19,109 @@ import argparse
 import statistics
 import sys
 import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import Any
 
 import gymnasium as gym
 import torch as th
 
 import envs  # noqa: F401  (registers the env ids)
+from sb3_ma2dbt import registry
 from sb3_ma2dbt.common.evaluation import Actor, ModelActor, RandomActor, episode_means, play, t_interval
 from sb3_ma2dbt.common.save_util import write_page
 from sb3_ma2dbt.info import markdown
-from sb3_ma2dbt.ippo import IPPO
-from sb3_ma2dbt.ma2dbt import MA2DBT
-from sb3_ma2dbt.maddpg import MADDPG
-from sb3_ma2dbt.mappo import MAPPO
 
 ENV_IDS = ("GoTogether-v0", "FireFighter-v0")
 EVAL_SEED = 10_000
 
 #: The PPO settings shared by MA2DBT, MAT, MAPPO and IPPO (per rollout: 256 team-steps, one minibatch).
 PPO_COMMON: dict[str, Any] = {"n_steps": 256, "n_epochs": 10, "learning_rate": 5e-4, "ent_coef": 0.01, "gamma": 0.99}
+#: Team-steps per minibatch of every row.
+BATCH = 256
+
+
+@dataclass(frozen=True)
+class Row:
+    """One row of the table: a registered algorithm (:data:`sb3_ma2dbt.registry.ALGORITHMS`) and its settings.
+
+    :param algo: the registry name
+    :param kwargs: the constructor's settings (besides the env, ``seed`` and ``device``)
+    :param per_run: settings that scale with the run, ``(budget, n_agents) -> kwargs``
+    """
+
+    algo: str
+    kwargs: dict[str, Any]
+    per_run: Callable[[int, int], dict[str, Any]] = field(default=lambda budget, n_agents: {})
+
+
+#: The page's rows. The page was produced with the counterfactual baseline for both transformer rows (MA2DBT's
+#: default when it ran); it is pinned so that the command reproduces the page. "MAT" is MA2DBT with vanilla blocks
+#: and the product view (one token per agent) at the shared PPO settings, **not** the ``MAT`` preset
+#: (:mod:`sb3_ma2dbt.ma2dbt.presets`: GAE, 15 epochs, post-LN blocks, MAT's cross-attention), which would no longer
+#: be what ``docs/results/baselines.md`` reports.
+ROWS: dict[str, Row] = {
+    "MA2DBT": Row("ma2dbt", {"baseline": "counterfactual", "batch_size": BATCH, **PPO_COMMON}),
+    "MAT": Row(
+        "ma2dbt",
+        {
+            "baseline": "counterfactual",
+            "batch_size": BATCH,
+            "policy_kwargs": {"block": "vanilla", "split_actions": False},
+            **PPO_COMMON,
+        },
+    ),
+    "MAPPO": Row("mappo", {"batch_size": BATCH, **PPO_COMMON}),
+    # IPPO's minibatch of BATCH team-steps is BATCH · n_agents agent-steps
+    "IPPO": Row("ippo", {"n_copies": 1, **PPO_COMMON}, lambda budget, n_agents: {"batch_size": BATCH * n_agents}),
+    # openai/maddpg's settings, its learning start (25 600) and update period (100) scaled to the budget
+    "MADDPG": Row(
+        "maddpg",
+        {"train_freq": 10, "batch_size": BATCH},
+        lambda budget, n_agents: {"learning_starts": max(budget // 20, BATCH)},
+    ),
+}
 
 
 def build(algo: str, env_id: str, seed: int, budget: int) -> Any:
-    """A fresh model of one algorithm on one env.
+    """A fresh model of one row on one env, the class read from the algorithm registry.
 
-    :param algo: ``MA2DBT``, ``MAT``, ``MAPPO``, ``IPPO`` or ``MADDPG``
+    :param algo: a key of :data:`ROWS` (``MA2DBT``, ``MAT``, ``MAPPO``, ``IPPO`` or ``MADDPG``)
     :param env_id: a registered id
     :param seed: the training seed
-    :param budget: team-steps of training (MADDPG's learning start and update period scale with it)
+    :param budget: team-steps of training (MADDPG's learning start scales with it)
     :return: the model
+    :raises ValueError: for an unknown row
     """
-    # The page was produced with the counterfactual baseline for both transformer rows (MA2DBT's default when
-    # it ran); it is pinned here so that the command reproduces the page.
-    if algo == "MA2DBT":
-        return MA2DBT("MlpPolicy", env_id, baseline="counterfactual", batch_size=256, seed=seed, device="cpu", **PPO_COMMON)
-    if algo == "MAT":
-        mat_policy = {"block": "vanilla", "split_actions": False}
-        return MA2DBT(
-            "MlpPolicy",
-            env_id,
-            baseline="counterfactual",
-            batch_size=256,
-            policy_kwargs=mat_policy,
-            seed=seed,
-            device="cpu",
-            **PPO_COMMON,
-        )
-    if algo == "MAPPO":
-        return MAPPO("MlpPolicy", env_id, batch_size=256, seed=seed, device="cpu", **PPO_COMMON)
-    if algo == "IPPO":
-        n_agents = gym.make(env_id).unwrapped.n_agents  # type: ignore[attr-defined]
-        return IPPO(env_id, n_copies=1, batch_size=256 * n_agents, seed=seed, device="cpu", **PPO_COMMON)
-    if algo == "MADDPG":
-        return MADDPG(
-            "MlpPolicy",
-            env_id,
-            learning_starts=max(budget // 20, 256),
-            train_freq=10,
-            batch_size=256,
-            seed=seed,
-            device="cpu",
-        )
-    raise ValueError(f"Unknown algorithm {algo!r}.")
+    if algo not in ROWS:
+        raise ValueError(f"Unknown algorithm {algo!r}; rows: {', '.join(ROWS)}.")
+    row = ROWS[algo]
+    kwargs = {**row.kwargs, **row.per_run(budget, n_agents_of(env_id))}
+    return registry.algorithm(row.algo).load()("MlpPolicy", env_id, seed=seed, device="cpu", **kwargs)
+
+
+def timesteps(algo: str, env_id: str, budget: int) -> int:
+    """The ``learn`` budget of a row: ``budget`` team-steps, in agent-steps for an algorithm off the team view (IPPO).
+
+    :param algo: a key of :data:`ROWS`
+    :param env_id: a registered id
+    :param budget: team-steps
+    :return: the algorithm's own timesteps
+    """
+    return budget if registry.algorithm(ROWS[algo].algo).team_view else budget * n_agents_of(env_id)
+
+
+def n_agents_of(env_id: str) -> int:
+    """The number of agents of a registered env.
+
+    :param env_id: a registered id
+    :return: its ``n_agents``
+    """
+    env = gym.make(env_id)
+    try:
+        return int(env.unwrapped.n_agents)  # type: ignore[attr-defined]
+    finally:
+        env.close()
 
 
 def evaluate(actor: Actor, env_id: str, episodes: int) -> float:
@@ -104,7 +145,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--budget", type=int, default=6_144, help="team-steps of training per run")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--eval-episodes", type=int, default=10)
-    parser.add_argument("--algos", nargs="+", default=["MA2DBT", "MAT", "MAPPO", "IPPO", "MADDPG"])
+    parser.add_argument("--algos", nargs="+", default=list(ROWS), choices=list(ROWS))
     parser.add_argument("--envs", nargs="+", default=list(ENV_IDS))
     parser.add_argument("--out", default="docs/results/baselines.md")
     args = parser.parse_args(argv)
@@ -115,12 +156,11 @@ def main(argv: list[str] | None = None) -> None:
     seconds: dict[tuple[str, str], list[float]] = {}
     for env_id in args.envs:
         results[("random", env_id)] = [evaluate(RandomActor(seed), env_id, args.eval_episodes) for seed in args.seeds]
-        n_agents = gym.make(env_id).unwrapped.n_agents  # type: ignore[attr-defined]
         for algo in args.algos:
             for seed in args.seeds:
                 start = time.perf_counter()
                 model = build(algo, env_id, seed, args.budget)
-                model.learn(args.budget * (n_agents if algo == "IPPO" else 1))
+                model.learn(timesteps(algo, env_id, args.budget))
                 seconds.setdefault((algo, env_id), []).append(time.perf_counter() - start)
                 score = evaluate(ModelActor(model, deterministic=False), env_id, args.eval_episodes)
                 results.setdefault((algo, env_id), []).append(score)
