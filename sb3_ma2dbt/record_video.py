@@ -27,9 +27,9 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-import torch as th
 
-from sb3_ma2dbt.evaluate import ModelActor, ScriptedActor, check_spaces, load_model
+from sb3_ma2dbt.common.evaluation import ModelActor, ScriptedActor, evaluate_actor
+from sb3_ma2dbt.evaluate import check_spaces, load_model
 from sb3_ma2dbt.zoo import (
     ZooInputError,
     check_algorithm,
@@ -61,39 +61,41 @@ def _even(frame: np.ndarray) -> np.ndarray:
 def record_episode(actor: Any, env: gym.Env, path: str | Path, seed: int, max_steps: int, fps: int) -> int:
     """Play one episode and stream its frames to an mp4.
 
-    :param actor: ``reset(env)`` and ``actor(obs, env) -> action`` (see :mod:`sb3_ma2dbt.evaluate`)
+    The episode is :func:`~sb3_ma2dbt.common.evaluation.evaluate_actor`'s (the env and torch's and numpy's generators
+    seeded with ``seed``), which renders a frame after the reset and after each step.
+
+    :param actor: ``reset(env)`` and ``actor(obs, env) -> action`` (see :mod:`sb3_ma2dbt.common.evaluation`)
     :param env: a team view built with ``render_mode="rgb_array"``
     :param path: the mp4 to write
     :param seed: the episode's seed
     :param max_steps: stop after this many decisions (the episode may end first)
     :param fps: frames per second of the video
     :return: the number of frames written
+    :raises ZooInputError: when the env's ``render()`` gives no ``(H, W, 3)`` array
     """
     import imageio_ffmpeg
 
-    th.manual_seed(seed)
-    np.random.seed(seed)
-    obs, _ = env.reset(seed=seed)
-    actor.reset(env)
-    frame = env.render()
-    if not isinstance(frame, np.ndarray) or frame.ndim != 3 or frame.shape[2] != 3:
-        raise ZooInputError(f"the env's render() gave {type(frame).__name__}, not an (H, W, 3) rgb array")
-    frame = _even(frame)
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    writer = imageio_ffmpeg.write_frames(str(path), (frame.shape[1], frame.shape[0]), fps=fps, macro_block_size=1)
-    writer.send(None)  # start ffmpeg
+    writer: Any = None
     frames = 0
-    try:
-        writer.send(np.ascontiguousarray(frame))
+
+    def send_frame(env: gym.Env) -> None:
+        nonlocal writer, frames
+        frame = env.render()
+        if writer is None:  # the reset's frame: check it and start ffmpeg at its size
+            if not isinstance(frame, np.ndarray) or frame.ndim != 3 or frame.shape[2] != 3:
+                raise ZooInputError(f"the env's render() gave {type(frame).__name__}, not an (H, W, 3) rgb array")
+            height, width = _even(frame).shape[:2]
+            Path(path).parent.mkdir(parents=True, exist_ok=True)
+            writer = imageio_ffmpeg.write_frames(str(path), (width, height), fps=fps, macro_block_size=1)
+            writer.send(None)  # start ffmpeg
+        writer.send(np.ascontiguousarray(_even(frame)))
         frames += 1
-        for _ in range(max_steps):
-            obs, _, terminated, truncated, _ = env.step(actor(obs, env))
-            writer.send(np.ascontiguousarray(_even(env.render())))
-            frames += 1
-            if terminated or truncated:
-                break
+
+    try:
+        evaluate_actor(actor, env, [seed], max_steps=max_steps, watch=send_frame)
     finally:
-        writer.close()
+        if writer is not None:
+            writer.close()
     return frames
 
 

@@ -204,6 +204,28 @@ def test_each_episode_is_reproducible_on_its_own_or_seeded_once():
     assert [r.values["return"] for r in once] == returns
 
 
+def test_max_steps_cuts_episodes_and_watch_sees_each_reset_and_step():
+    seeds = [10_000, 10_001]
+    env = gym.make("GoTogether-v0")
+    seen = []  # the ParallelEnv's step counter at each call of watch
+
+    def watch(e):
+        seen.append(e.unwrapped.par_env.num_steps)
+
+    results = evaluate_actor(RandomActor(5), env, seeds, max_steps=7, watch=watch)
+    space = gym.make("GoTogether-v0").action_space
+    space.seed(5)
+    hand = []  # the first 7 rewards of each episode, written out
+    for seed in seeds:
+        env.reset(seed=seed)
+        hand.append(sum(float(env.step(space.sample())[1]) for _ in range(7)))
+    assert [r.values["length"] for r in results] == [7.0, 7.0]
+    assert [r.values["return"] for r in results] == hand
+    assert seen == [0, 1, 2, 3, 4, 5, 6, 7] * 2  # after each reset and each step; none in the warm-up
+    (empty,) = evaluate_actor(RandomActor(5), env, [10_000], max_steps=0)
+    assert empty.values["length"] == 0.0 and empty.values["return"] == 0.0 and np.isnan(empty.values["decision_time"])
+
+
 def test_the_scripted_actor_plays_the_scripted_policy_on_the_team_view():
     from envs.escort import ScriptedPolicy, parallel_env, run_episode
 

@@ -238,7 +238,14 @@ def _seed_generators(seed: int) -> None:
     np.random.seed(seed)
 
 
-def evaluate_actor(actor: Any, env: gym.Env, seeds: Sequence[int], generator_seed: int | None = None) -> list[EpisodeResult]:
+def evaluate_actor(
+    actor: Any,
+    env: gym.Env,
+    seeds: Sequence[int],
+    generator_seed: int | None = None,
+    max_steps: int | None = None,
+    watch: Callable[[gym.Env], None] | None = None,
+) -> list[EpisodeResult]:
     """Play one episode per seed and measure it.
 
     Before the first episode the env is reset with the first seed and the actor warmed up (``warm_up(obs, env)``
@@ -249,8 +256,12 @@ def evaluate_actor(actor: Any, env: gym.Env, seeds: Sequence[int], generator_see
     :param seeds: the env seeds, one episode each
     :param generator_seed: None: torch's and numpy's global generators are reseeded with each episode's seed
         before it; an int: seeded once with it, after the warm-up (the episodes share one stream)
+    :param max_steps: end an episode after this many decisions even when the env has not (None: never)
+    :param watch: called with the env after each episode's reset and after each of its steps (e.g. to render a
+        frame: :mod:`sb3_ma2dbt.record_video`); not during the warm-up
     :return: one result per episode: the env's ``info["episode_metrics"]`` of the last step, then ``decision_time``
-        (seconds per call of the actor), ``return`` (summed rewards) and ``length`` (steps)
+        (seconds per call of the actor; nan for an episode of no decisions), ``return`` (summed rewards) and
+        ``length`` (steps)
     """
     results = []
     obs, _ = env.reset(seed=int(seeds[0]))
@@ -267,9 +278,11 @@ def evaluate_actor(actor: Any, env: gym.Env, seeds: Sequence[int], generator_see
             _seed_generators(int(seed))
         obs, info = env.reset(seed=int(seed))
         actor.reset(env)
+        if watch is not None:
+            watch(env)
         total, steps, thinking = 0.0, 0, 0.0
         done = False
-        while not done:
+        while not done and (max_steps is None or steps < max_steps):
             start = time.perf_counter()
             action = actor(obs, env)
             thinking += time.perf_counter() - start
@@ -277,8 +290,10 @@ def evaluate_actor(actor: Any, env: gym.Env, seeds: Sequence[int], generator_see
             total += float(reward)
             steps += 1
             done = terminated or truncated
+            if watch is not None:
+                watch(env)
         values = {key: float(value) for key, value in (info.get("episode_metrics") or {}).items()}
-        values.update({"decision_time": thinking / steps, "return": total, "length": float(steps)})
+        values.update({"decision_time": thinking / steps if steps else float("nan"), "return": total, "length": float(steps)})
         results.append(EpisodeResult(int(seed), values))
     return results
 
