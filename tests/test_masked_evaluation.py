@@ -8,8 +8,9 @@ from sb3_contrib.common.maskable.evaluation import evaluate_policy as maskable_e
 from stable_baselines3 import PPO
 from stable_baselines3.common.env_util import make_vec_env
 
-from sb3_ma2dbt import MA2DBT, TeamEnv
+from sb3_ma2dbt import MA2DBT, TeamEnv, registry
 from sb3_ma2dbt.common.callbacks import TeamEvalCallback, predict_takes_masks
+from sb3_ma2dbt.common.team_policies import TeamPredict
 from tests.dummy_envs import DyingEnv
 
 SMALL = {"d_model": 16, "transformer_kwargs": {"delight_n_min": 2, "delight_n_max": 4}}
@@ -76,3 +77,27 @@ def test_the_zoo_evaluates_with_masks():
     assert exp_manager.EvalCallback is TeamEvalCallback  # --eval-freq
     assert issubclass(exp_manager.TrialEvalCallback, TeamEvalCallback)  # -optimize's trials
     assert issubclass(exp_manager.TrialEvalCallback, rl_zoo3.callbacks.TrialEvalCallback)  # still reports to Optuna
+
+
+@pytest.mark.parametrize("name", [name for name, entry in registry.ALGORITHMS.items() if entry.team_view])
+def test_every_team_policy_predicts_through_one_implementation(name, make_model):
+    """MA2DBT's transformer, MAPPO's and MADDPG's policies share ``TeamPredict.predict``: one observation or a
+    batch, masks one row per observation, each honoured (a mask allowing one option per sub-action forces it)."""
+    model = make_model(name)
+    assert type(model.policy).predict is TeamPredict.predict
+    nvec = np.asarray(model.action_space.nvec)
+    rng = np.random.default_rng(0)
+    obs = rng.uniform(-1, 1, (4, *model.observation_space.shape)).astype(np.float32)
+    forced = rng.integers(0, nvec, size=(4, len(nvec)))  # one allowed option per sub-action, per observation
+    masks = np.zeros((4, int(nvec.sum())), dtype=bool)
+    for row in range(4):
+        masks[row, np.cumsum(np.r_[0, nvec[:-1]]) + forced[row]] = True
+    for deterministic in (True, False):
+        batch, state = model.predict(obs, deterministic=deterministic, action_masks=masks)
+        assert state is None and batch.shape == (4, len(nvec))
+        np.testing.assert_array_equal(batch, forced)
+        single, _ = model.policy.predict(obs[2], deterministic=deterministic, action_masks=masks[2])
+        np.testing.assert_array_equal(single, forced[2])
+    first, _ = model.predict(obs, deterministic=True)
+    again = np.stack([model.predict(o, deterministic=True)[0] for o in obs])
+    np.testing.assert_array_equal(first, again)  # a batch decides as its rows one by one

@@ -13,7 +13,8 @@ class TeamAlgorithm(RefuseForeignZips):
     """Mixin for the team algorithms (list it before the SB3 base class).
 
     ``load`` refuses another algorithm's zip (:class:`RefuseForeignZips`), and ``predict`` passes the env's
-    action masks on to the policy (SB3's ``predict`` has no such argument).
+    action masks on to the policy (SB3's ``predict`` has no such argument), whose ``predict`` is
+    :class:`~sb3_ma2dbt.common.team_policies.TeamPredict`'s.
     """
 
     def predict(  # type: ignore[override]

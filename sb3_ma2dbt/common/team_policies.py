@@ -1,8 +1,7 @@
-"""What the team policies share: the team-view checks and masked predict (all); an MLP and a base policy (MAPPO, MADDPG)."""
+"""What the team policies share: the team-view checks and SB3's ``predict`` with masks (all: :class:`TeamPredict`);
+an MLP and a base policy (MAPPO, MADDPG)."""
 
 from __future__ import annotations
-
-from typing import Any
 
 import numpy as np
 import torch as th
@@ -10,38 +9,7 @@ from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
 from torch import nn
 
-__all__ = ["TeamBasePolicy", "mlp", "predict_team", "team_spaces"]
-
-
-def predict_team(
-    policy: Any, observation: np.ndarray, deterministic: bool, action_masks: np.ndarray | None, shape: tuple[int, ...]
-) -> tuple[np.ndarray, None]:
-    """SB3's ``predict`` for a team policy: one team observation or a batch, with optional action masks.
-
-    :param policy: an SB3 policy whose ``_predict(obs, deterministic=, action_masks=)`` returns flat joint actions
-    :param observation: ``shape`` (one team observation) or ``(B, *shape)``
-    :param deterministic: most likely options instead of sampling
-    :param action_masks: flat masks, one row per team observation, or None
-    :param shape: the team observation's shape ``(n_agents, obs_dim)``
-    :return: the flat joint action(s) and None
-    :raises ValueError: for an observation of another shape, or one with NaN or infinite values
-    """
-    policy.set_training_mode(False)
-    obs = np.asarray(observation, dtype=np.float32)
-    if obs.shape[-2:] != tuple(shape) or obs.ndim not in (2, 3):
-        raise ValueError(
-            f"The observation of shape {obs.shape} does not fit the team view {tuple(shape)} (one observation) "
-            "or (batch, *shape)."
-        )
-    if not np.all(np.isfinite(obs)):
-        raise ValueError("The observation contains NaN or infinite values.")
-    obs_t = th.as_tensor(obs.reshape(-1, *shape), device=policy.device)
-    masks_t = None
-    if action_masks is not None:
-        masks_t = th.as_tensor(np.asarray(action_masks, dtype=bool).reshape(obs_t.shape[0], -1), device=policy.device)
-    with th.no_grad():
-        actions = policy._predict(obs_t, deterministic=deterministic, action_masks=masks_t).cpu().numpy()
-    return (actions[0] if obs.ndim == 2 else actions), None
+__all__ = ["TeamBasePolicy", "TeamPredict", "mlp", "team_spaces"]
 
 
 def team_spaces(
@@ -102,16 +70,20 @@ def mlp(
     return nn.Sequential(*layers)
 
 
-class TeamBasePolicy(BasePolicy):
-    """A policy over a team view whose ``predict`` takes one team observation or a batch, and action masks.
+class TeamPredict:
+    """SB3's ``predict`` for a team policy (list it before the SB3 policy class): one team observation or a batch,
+    with optional action masks. The one implementation of every team policy's ``predict`` (MA2DBT's transformer,
+    MAPPO, MADDPG); the algorithms' ``predict`` (:class:`~sb3_ma2dbt.common.team_algorithm.TeamAlgorithm`) hands
+    over to it.
 
-    Subclasses set ``n_agents`` and ``obs_dim`` and implement ``_predict(obs, deterministic, action_masks)``.
+    The policy sets ``n_agents`` and ``obs_dim`` (:func:`team_spaces`) and implements
+    ``_predict(obs, deterministic=, action_masks=)``, returning flat joint actions for a batch of team observations.
     """
 
     n_agents: int
     obs_dim: int
 
-    def predict(  # type: ignore[override]
+    def predict(
         self,
         observation: np.ndarray,
         state: tuple[np.ndarray, ...] | None = None,
@@ -125,7 +97,35 @@ class TeamBasePolicy(BasePolicy):
         :param state: unused (no recurrence)
         :param episode_start: unused
         :param deterministic: most likely options instead of sampling
-        :param action_masks: the env's flat action masks, or None
+        :param action_masks: the env's flat action masks ``(n * sum(nvec_agent),)``, one row per team observation
+            (``(B, ...)``), or None
         :return: the flat joint action(s) and None
+        :raises ValueError: for an observation of another shape, or one with NaN or infinite values
         """
-        return predict_team(self, observation, deterministic, action_masks, (self.n_agents, self.obs_dim))
+        shape = (self.n_agents, self.obs_dim)
+        self.set_training_mode(False)  # type: ignore[attr-defined]
+        obs = np.asarray(observation, dtype=np.float32)
+        if obs.shape[-2:] != shape or obs.ndim not in (2, 3):
+            raise ValueError(
+                f"The observation of shape {obs.shape} does not fit the team view {shape} (one observation) "
+                "or (batch, *shape)."
+            )
+        if not np.all(np.isfinite(obs)):
+            raise ValueError("The observation contains NaN or infinite values.")
+        device = self.device  # type: ignore[attr-defined]
+        obs_t = th.as_tensor(obs.reshape(-1, *shape), device=device)
+        masks_t = None
+        if action_masks is not None:
+            masks_t = th.as_tensor(np.asarray(action_masks, dtype=bool).reshape(obs_t.shape[0], -1), device=device)
+        with th.no_grad():
+            actions = self._predict(obs_t, deterministic=deterministic, action_masks=masks_t)  # type: ignore[attr-defined]
+        actions = actions.cpu().numpy()
+        return (actions[0] if obs.ndim == 2 else actions), None
+
+
+class TeamBasePolicy(TeamPredict, BasePolicy):
+    """A policy over a team view whose ``predict`` takes one team observation or a batch, and action masks
+    (:class:`TeamPredict`).
+
+    Subclasses set ``n_agents`` and ``obs_dim`` and implement ``_predict(obs, deterministic, action_masks)``.
+    """

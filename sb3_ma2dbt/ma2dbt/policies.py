@@ -33,7 +33,7 @@ from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
 from sb3_ma2dbt.common.fast_decode import FastDecision
-from sb3_ma2dbt.common.team_policies import predict_team, team_spaces
+from sb3_ma2dbt.common.team_policies import TeamPredict, team_spaces
 from sb3_ma2dbt.common.transformer import Decoder, Encoder, TransformerConfig
 from sb3_ma2dbt.common.value_norm import ValueNorm
 
@@ -43,7 +43,7 @@ DECISION_ORDERS = ("agent", "action")
 _MASKED_LOGIT = -1e8  # exp() underflows to exactly 0 in float32, and 0 · (−1e8) stays finite in the entropy
 
 
-class TeamTransformerPolicy(ActorCriticPolicy):
+class TeamTransformerPolicy(TeamPredict, ActorCriticPolicy):
     """Encoder–decoder transformer actor with per-agent values (the MA2DBT / MAT actor).
 
     :param observation_space: the team observation space ``Box(n_agents, obs_dim)``
@@ -423,27 +423,8 @@ class TeamTransformerPolicy(ActorCriticPolicy):
     def _predict(
         self, observation: PyTorchObs, deterministic: bool = False, action_masks: th.Tensor | None = None
     ) -> th.Tensor:  # type: ignore[override]
-        # predict_team checked the observation already
+        # TeamPredict.predict checked the observation already
         return self.sample(observation, deterministic=deterministic, action_masks=action_masks)[0]  # type: ignore[arg-type]
-
-    def predict(  # type: ignore[override]
-        self,
-        observation: np.ndarray,
-        state: tuple[np.ndarray, ...] | None = None,
-        episode_start: np.ndarray | None = None,
-        deterministic: bool = False,
-        action_masks: np.ndarray | None = None,
-    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
-        """SB3's ``predict`` with optional action masks (single observation or batch).
-
-        :param observation: ``(n, obs_dim)`` or ``(B, n, obs_dim)``
-        :param state: unused (no recurrence)
-        :param episode_start: unused
-        :param deterministic: most likely option per token instead of sampling
-        :param action_masks: flat masks ``(n * sum(nvec_agent),)`` or ``(B, ...)``, or None
-        :return: actions and None
-        """
-        return predict_team(self, observation, deterministic, action_masks, self.observation_space.shape)
 
     def predict_values(self, obs: PyTorchObs) -> th.Tensor:  # type: ignore[override]
         """Per-agent values ``(B, n)`` in return units."""
