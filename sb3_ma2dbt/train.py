@@ -7,7 +7,7 @@ Every flag is ``rl_zoo3.train``'s (``--algo --env -n -f --seed --eval-freq --sav
 * ``--algo`` takes this package's ``ma2dbt ma2dt ma2t mat mappo ippo maddpg`` (and rl_zoo3's own); the
   default is ``ma2dbt``, and ``--env`` defaults to ``EscortEnv-v0``;
 * ``--num-threads`` defaults to 1 (rl_zoo3 leaves torch's default): these models are small, and on a busy
-  2-core machine two torch threads made one tuning trial 6x slower than one thread;
+  2-core machine two torch threads are much slower than one (``docs/results/threads.md``, ``docs/performance.md``);
 * the default config (``-conf``) of our algorithms is ``zoo_configs/<algo>.yml``;
 * a config key that the algorithm does not take, an unknown algorithm or env id, a missing config entry …
   is one line ``sb3-ma2dbt-train: error: …`` on stderr and exit status 1;

@@ -141,13 +141,14 @@ radar detects the bomber at the release point with ``P_d >= 0.5``.
 Calibration (the spec's four requirements, each pinned by a test)
 ------------------------------------------------------------------
 (a) With the bomber seen at 60.7 km, radars uniform in bearing and in radius over 20-80 km and
-the release point 35 km south of the target, 3.8 radars cover the point on average and 53%
-of raw layouts have 3 or 4 (a simulation of 5,000 layouts); the rest, and any layout with a
-radar within 45 km of a UAV start, are redrawn, so every episode has 3 or 4 covering radars
-(checked over 200 seeds with an independent eq. 7 evaluation). (b) The swarm starts 120 km
-out, so a 120 km scan reaches the covering radars after a ~50 km advance, a few hundred of
-the 1000 steps; the scripted policy completes 93% of its tuning episodes (the rate on the
-evaluation seeds is in ``docs/results/escort_env.md``). (c) Only in-band jamming of the radar a
+the release point 35 km south of the target, about half of the raw layouts have 3 or 4
+radars covering the point (the simulated shares: ``docs/escort_env.md``, Calibration); the
+rest, and any layout with a radar within 45 km of a UAV start, are redrawn, so every episode
+has 3 or 4 covering radars (checked over 200 seeds with an independent eq. 7 evaluation).
+(b) The swarm starts 120 km out, so a 120 km scan reaches the covering radars after a ~50 km
+advance, a few hundred of the 1000 steps; the scripted policy completes most of its episodes
+(its rate on the tuning seeds: ``docs/escort_env.md``; on the evaluation seeds:
+``docs/results/escort_env.md``). (c) Only in-band jamming of the radar a
 jammer targets has any effect, and the point is safe only when every covering radar is
 jammed below it, so a swarm that never jams, or jams out of band, can never make it safe
 (tested by stacking the swarm at the point: right band safe, wrong band or no jamming

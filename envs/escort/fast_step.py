@@ -1,7 +1,8 @@
 """A compiled fast path for :meth:`envs.escort.env.EscortEnv.step`: the common path of a step in two C calls.
 
-Why. A step of the numpy implementation is ~200 small numpy operations (~1.6 us each on a 2-core machine), so it
-cannot go much below ~350 us whatever the vectorisation; the goal is 200 us (5,000 team-steps/s for 6 UAVs). Here
+Why. A step of the numpy implementation is ~200 small numpy operations, whose fixed cost per call alone keeps it
+above the goal of 200 us (5,000 team-steps/s for 6 UAVs, issue 4) whatever the vectorisation
+(``docs/performance.md``; both steps' speed today: ``docs/results/escort_env.md``). Here
 the whole step except the action checks and the random draws is plain C99 (``fast_step.c``, beside this module),
 compiled once with the system C compiler by :func:`envs.native.build` into the package's cache folder and called through
 ``ctypes``. Without a compiler :func:`load_library` returns None with one warning and the env uses numpy.

@@ -2,10 +2,10 @@
 
 torch uses one intra-op thread per core by default. On a 2-core machine a second CPU-bound process then makes
 torch's threads wait for each other at every op (a thread descheduled while its partner spins), and a short
-MA2DBT training run was measured 14x slower beside one other busy process. This benchmark times
-``MA2DBT.learn`` on ``EscortEnv-v0`` (``--n-envs`` copies, ``n_steps * n_envs = --batch`` team-steps per
-rollout, batch ``--batch``, ``--epochs`` epochs; ``--timesteps`` team-steps after one untimed rollout and
-update) in a fresh process per run, for each torch thread count (``--threads``, 0 = torch's default) alone and
+MA2DBT training run slows down many times over beside one other busy process (``docs/performance.md``). This
+benchmark times ``MA2DBT.learn`` on ``EscortEnv-v0`` (``--n-envs`` copies, ``n_steps * n_envs = --batch``
+team-steps per rollout, batch ``--batch``, ``--epochs`` epochs; ``--timesteps`` team-steps after one untimed
+rollout and update) in a fresh process per run, for each torch thread count (``--threads``, 0 = torch's default) alone and
 beside one competitor started just before it:
 
 * ``python``: one process spinning a pure-Python loop (one core busy);

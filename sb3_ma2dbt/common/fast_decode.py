@@ -1,18 +1,14 @@
 """A compiled inference path for :meth:`TeamTransformerPolicy.sample`: one C call per joint decision.
 
-Why. At rollout sizes (batch 1–16, width 64) eager PyTorch costs ~4–12 µs per small op, and a joint decision of
-36 DeLighT tokens is ~36 × 50 ops plus an encoder of ~100 ops. Options measured side by side for that decision
-(6 agents × sub-actions [5, 3, 3, 7, 4, 3], observation width 64, d_model 64, 1 block, batch 1, one thread; a
-2-CPU machine at load ~4, which inflates every number ~2x): the torch path with the cache 57 ms (re-decoding 142 ms;
-its encoder and value head alone 3.2 ms); the folded decoder step alone, 36 times, without heads or sampling:
-eager 26 ms, ``torch.jit.script`` 16 ms, ``torch.compile`` (inductor) 51 ms after 24 s of compiling its first graph
-and a recompilation per position (89 s for the 36), numpy 29 ms (~1–2.5 µs per numpy call, ~125 calls per token);
-the eager heads and sampling alone 8 ms. The whole decision in C: 1.2 ms. So the whole decision —
+Why. At rollout sizes (batch 1–16, width 64) eager PyTorch pays a fixed overhead on every small op, and a joint
+decision of 36 DeLighT tokens is ~36 × 50 ops plus an encoder of ~100 ops; ``torch.jit.script``, ``torch.compile``
+and numpy did not remove that overhead, C did, by an order of magnitude (the options measured side by side:
+``docs/performance.md``; today's times: ``docs/results/decision_time.md``). So the whole decision —
 observation embedding, encoder, value head, incremental decoder with its key/value cache, output heads, action
 masks and sampling — is one small C function (``fast_decode.c``, shipped beside this module), compiled once with
 the system C compiler (``$CC``, else ``cc``) by :func:`envs.native.build` into a cache folder
 (``$SB3_MA2DBT_CACHE``, else ``$XDG_CACHE_HOME/sb3_ma2dbt`` or ``~/.cache/sb3_ma2dbt``, else the temporary folder;
-1–2 s, C99 with ``_FLAGS``, no torch headers, no machine-specific flags) and called through ``ctypes``.
+C99 with ``_FLAGS``, no torch headers, no machine-specific flags) and called through ``ctypes``.
 Without a working compiler, :func:`load_library` returns None, a warning is issued once and the policy keeps using
 the torch path.
 
@@ -191,9 +187,9 @@ class FastDecision:
 
     Holds only numpy arrays and the policy's parameter list (no library handle), so the policy stays picklable and
     deep-copyable; the policy is passed to every call. See the module docstring for when the snapshot is refreshed.
-    Listing a module's parameters costs ~0.2–0.6 ms, so the list is kept and listed again only when some module
-    registered a parameter or a submodule since (torch's global registration hooks); comparing the kept
-    parameters' addresses and versions costs ~20–40 µs per decision.
+    Listing a module's parameters costs about as much as a decision (``docs/performance.md``), so the list is kept
+    and listed again only when some module registered a parameter or a submodule since (torch's global
+    registration hooks); what a decision pays is comparing the kept parameters' addresses and versions.
     """
 
     def __init__(self) -> None:

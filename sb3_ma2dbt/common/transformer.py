@@ -408,9 +408,9 @@ class _MatCrossAttentionCache:
 def _causal_attention(q: Tensor, k: Tensor, v: Tensor) -> Tensor:
     """softmax(q kᵀ/√hs + causal mask) v: ``F.scaled_dot_product_attention(q, k, v, is_causal=True)`` in three kernels.
 
-    The same attention (equal up to float rounding; ``tests/test_transformer.py`` checks it against SDPA), about
-    1.3x faster forward and backward on CPU at the decoder's sizes (tens of tokens), where SDPA's flash kernel
-    works in blocks larger than the sequence.
+    The same attention (equal up to float rounding; ``tests/test_transformer.py`` checks it against SDPA), faster
+    forward and backward on CPU at the decoder's sizes (tens of tokens; measured in ``docs/performance.md``), where
+    SDPA's flash kernel works in blocks larger than the sequence.
 
     :param q: (B, nh, T, hs)
     :param k: (B, nh, T, hs)

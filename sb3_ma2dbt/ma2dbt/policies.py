@@ -68,8 +68,8 @@ class TeamTransformerPolicy(TeamPredict, ActorCriticPolicy):
         value this policy returns is in return units except those of :meth:`evaluate_actions`, which the loss
         compares with standardised targets
     :param fast_decode: decide with the compiled inference path of :mod:`sb3_ma2dbt.common.fast_decode` where it
-        can run (CPU, no active dropout, a C compiler available); same distribution as the torch path, 20–45x faster
-        at batch 1 (``docs/results/decision_time.md``)
+        can run (CPU, no active dropout, a C compiler available); same distribution as the torch path, an order of
+        magnitude faster (the times: ``docs/results/decision_time.md``)
     """
 
     def __init__(
