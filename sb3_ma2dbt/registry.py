@@ -58,7 +58,7 @@ class AlgorithmEntry:
         return [f"n_envs:{self.n_envs}", *(f"{key}:{value}" for key, value in self.tiny.items())]
 
 
-_ZOO = "sb3_ma2dbt.zoo"  # our samplers and converters
+_ZOO = "sb3_ma2dbt.zoo.hyperparams_opt"  # our samplers and converters
 _TINY_PPO = {"n_steps": 8, "batch_size": 16, "n_epochs": 1}
 _TRANSFORMER = {"converter": f"{_ZOO}:convert_transformer_params", "tiny": _TINY_PPO}
 
