@@ -21,6 +21,7 @@ from sb3_ma2dbt.common.evaluation import (
     episode_means,
     evaluate_actor,
     play,
+    sample_std,
     t_interval,
 )
 from tests.dummy_envs import DyingEnv
@@ -45,7 +46,19 @@ def test_t_interval_by_hand_and_of_one_value():
     assert half == pytest.approx(4.302652729749462 * 1.5 / np.sqrt(3), rel=1e-12)
     assert half == 3.7262065676254954  # what baselines.interval gave before the merge
     mean, std, half = t_interval([2.0])
-    assert (mean, std) == (2.0, 0.0) and np.isnan(half)
+    assert mean == 2.0 and np.isnan(std) and np.isnan(half)  # one value: no spread (was std 0.0)
+
+
+def test_sample_std_by_hand():
+    # 2, 4, 4, 4, 5, 5, 7, 9: mean 5, squared deviations 9 + 1 + 1 + 1 + 0 + 0 + 4 + 16 = 32;
+    # sample variance 32 / 7 (ddof = 1), not the population's 32 / 8 = 4
+    assert sample_std([2, 4, 4, 4, 5, 5, 7, 9]) == pytest.approx((32 / 7) ** 0.5, rel=1e-15)
+    # -3.58, -1.98, -6.42 (docs/results/baseline_choice.md, gae): sum of squares 12.8164 + 3.9204 + 41.2164 = 57.9532,
+    # minus (sum)² / n = 11.98² / 3 = 47.840133...: 10.113066..., over n - 1 = 2 (the page's ddof = 0 gave 1.84)
+    assert sample_std(np.array([-3.58, -1.98, -6.42])) == pytest.approx(((57.9532 - 11.98**2 / 3) / 2) ** 0.5, rel=1e-12)
+    assert f"{sample_std([-3.58, -1.98, -6.42]):.2f}" == "2.25"
+    assert sample_std([0.3, 0.3]) == 0.0
+    assert np.isnan(sample_std([4.2])) and np.isnan(sample_std([]))  # one value: nan, not 0
 
 
 def test_bootstrap_is_a_direct_resampling():
@@ -189,6 +202,28 @@ def test_each_episode_is_reproducible_on_its_own_or_seeded_once():
     th.manual_seed(3)
     returns, _ = _hand_returns("GoTogether-v0", lambda obs: model.predict(obs, deterministic=False)[0], [10_000, 10_001])
     assert [r.values["return"] for r in once] == returns
+
+
+def test_max_steps_cuts_episodes_and_watch_sees_each_reset_and_step():
+    seeds = [10_000, 10_001]
+    env = gym.make("GoTogether-v0")
+    seen = []  # the ParallelEnv's step counter at each call of watch
+
+    def watch(e):
+        seen.append(e.unwrapped.par_env.num_steps)
+
+    results = evaluate_actor(RandomActor(5), env, seeds, max_steps=7, watch=watch)
+    space = gym.make("GoTogether-v0").action_space
+    space.seed(5)
+    hand = []  # the first 7 rewards of each episode, written out
+    for seed in seeds:
+        env.reset(seed=seed)
+        hand.append(sum(float(env.step(space.sample())[1]) for _ in range(7)))
+    assert [r.values["length"] for r in results] == [7.0, 7.0]
+    assert [r.values["return"] for r in results] == hand
+    assert seen == [0, 1, 2, 3, 4, 5, 6, 7] * 2  # after each reset and each step; none in the warm-up
+    (empty,) = evaluate_actor(RandomActor(5), env, [10_000], max_steps=0)
+    assert empty.values["length"] == 0.0 and empty.values["return"] == 0.0 and np.isnan(empty.values["decision_time"])
 
 
 def test_the_scripted_actor_plays_the_scripted_policy_on_the_team_view():

@@ -2,10 +2,10 @@
 
 torch uses one intra-op thread per core by default. On a 2-core machine a second CPU-bound process then makes
 torch's threads wait for each other at every op (a thread descheduled while its partner spins), and a short
-MA2DBT training run was measured 14x slower beside one other busy process. This benchmark times
-``MA2DBT.learn`` on ``EscortEnv-v0`` (``--n-envs`` copies, ``n_steps * n_envs = --batch`` team-steps per
-rollout, batch ``--batch``, ``--epochs`` epochs; ``--timesteps`` team-steps after one untimed rollout and
-update) in a fresh process per run, for each torch thread count (``--threads``, 0 = torch's default) alone and
+MA2DBT training run slows down many times over beside one other busy process (``docs/performance.md``). This
+benchmark times ``MA2DBT.learn`` on ``EscortEnv-v0`` (``--n-envs`` copies, ``n_steps * n_envs = --batch``
+team-steps per rollout, batch ``--batch``, ``--epochs`` epochs; ``--timesteps`` team-steps after one untimed
+rollout and update) in a fresh process per run, for each torch thread count (``--threads``, 0 = torch's default) alone and
 beside one competitor started just before it:
 
 * ``python``: one process spinning a pure-Python loop (one core busy);
@@ -23,7 +23,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import pathlib
 import statistics
 import subprocess
 import sys
@@ -119,10 +118,11 @@ def main(argv: list[str] | None = None) -> None:
                 f"(min {min(times):.1f}, max {max(times):.1f}), slowdown {medians[competitor] / medians['none']:.2f}x",
                 flush=True,
             )
+    from sb3_ma2dbt.common.save_util import write_page
+
     page = render(args, rows, load, argv)
     print(page)
-    pathlib.Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    pathlib.Path(args.out).write_text(page)
+    write_page(args.out, page)
 
 
 def render(args: argparse.Namespace, rows: list, load: float, argv: list[str] | None) -> str:

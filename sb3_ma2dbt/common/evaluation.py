@@ -16,8 +16,9 @@ episode of every copy of a seeded ``VecEnv`` (``EscortVecEnv(n, seed=1_000_000)`
 ``1_000_000 + i``), one batched decision per step for all copies (:func:`model_batch_act`,
 :func:`random_batch_act`). Seeding: the env is reset with each episode's seed; torch's and numpy's global
 generators (a model's sampled actions) are reseeded with it too, so that each episode is reproducible on its own,
-or, with ``generator_seed``, once before the first episode. Statistics over runs or episodes: :func:`t_interval`
-(Student's t) and :func:`bootstrap_ci` (percentile bootstrap), both 95 % intervals of the mean.
+or, with ``generator_seed``, once before the first episode. Statistics over runs or episodes: :func:`sample_std`
+(the "± std" of every benchmark page: ``ddof=1``), :func:`t_interval` (Student's t) and :func:`bootstrap_ci`
+(percentile bootstrap), both 95 % intervals of the mean.
 
 It does not import the RL Zoo: the benchmarks need no extra.
 """
@@ -55,6 +56,7 @@ __all__ = [
     "play",
     "preserved_rng",
     "random_batch_act",
+    "sample_std",
     "t_interval",
 ]
 
@@ -236,7 +238,14 @@ def _seed_generators(seed: int) -> None:
     np.random.seed(seed)
 
 
-def evaluate_actor(actor: Any, env: gym.Env, seeds: Sequence[int], generator_seed: int | None = None) -> list[EpisodeResult]:
+def evaluate_actor(
+    actor: Any,
+    env: gym.Env,
+    seeds: Sequence[int],
+    generator_seed: int | None = None,
+    max_steps: int | None = None,
+    watch: Callable[[gym.Env], None] | None = None,
+) -> list[EpisodeResult]:
     """Play one episode per seed and measure it.
 
     Before the first episode the env is reset with the first seed and the actor warmed up (``warm_up(obs, env)``
@@ -247,8 +256,12 @@ def evaluate_actor(actor: Any, env: gym.Env, seeds: Sequence[int], generator_see
     :param seeds: the env seeds, one episode each
     :param generator_seed: None: torch's and numpy's global generators are reseeded with each episode's seed
         before it; an int: seeded once with it, after the warm-up (the episodes share one stream)
+    :param max_steps: end an episode after this many decisions even when the env has not (None: never)
+    :param watch: called with the env after each episode's reset and after each of its steps (e.g. to render a
+        frame: :mod:`sb3_ma2dbt.record_video`); not during the warm-up
     :return: one result per episode: the env's ``info["episode_metrics"]`` of the last step, then ``decision_time``
-        (seconds per call of the actor), ``return`` (summed rewards) and ``length`` (steps)
+        (seconds per call of the actor; nan for an episode of no decisions), ``return`` (summed rewards) and
+        ``length`` (steps)
     """
     results = []
     obs, _ = env.reset(seed=int(seeds[0]))
@@ -265,9 +278,11 @@ def evaluate_actor(actor: Any, env: gym.Env, seeds: Sequence[int], generator_see
             _seed_generators(int(seed))
         obs, info = env.reset(seed=int(seed))
         actor.reset(env)
+        if watch is not None:
+            watch(env)
         total, steps, thinking = 0.0, 0, 0.0
         done = False
-        while not done:
+        while not done and (max_steps is None or steps < max_steps):
             start = time.perf_counter()
             action = actor(obs, env)
             thinking += time.perf_counter() - start
@@ -275,8 +290,10 @@ def evaluate_actor(actor: Any, env: gym.Env, seeds: Sequence[int], generator_see
             total += float(reward)
             steps += 1
             done = terminated or truncated
+            if watch is not None:
+                watch(env)
         values = {key: float(value) for key, value in (info.get("episode_metrics") or {}).items()}
-        values.update({"decision_time": thinking / steps, "return": total, "length": float(steps)})
+        values.update({"decision_time": thinking / steps if steps else float("nan"), "return": total, "length": float(steps)})
         results.append(EpisodeResult(int(seed), values))
     return results
 
@@ -409,19 +426,32 @@ def evaluate_batch(act: BatchAct, venv: VecEnv) -> list[dict[str, float]]:
 
 
 # ---------------------------------------------------------------------------------------------- intervals
-def t_interval(values: Sequence[float]) -> tuple[float, float, float]:
-    """Mean, standard deviation (``ddof=1``) and the half-width of the 95 % Student's t interval of the mean.
+def sample_std(values: Sequence[float] | np.ndarray) -> float:
+    """The sample standard deviation, ``sqrt(sum((x - mean)²) / (n - 1))`` (``ddof=1``): the "± std" over seeds or
+    episodes that every benchmark reports.
 
     :param values: the sample (one value per seed, or per episode)
-    :return: ``(mean, std, half_width)``; ``(mean, 0.0, nan)`` for fewer than two values
+    :return: the standard deviation; nan for fewer than two values (one value says nothing about the spread)
+    """
+    x = np.asarray(values, dtype=np.float64).reshape(-1)
+    if len(x) < 2:
+        return float("nan")
+    return float(x.std(ddof=1))
+
+
+def t_interval(values: Sequence[float]) -> tuple[float, float, float]:
+    """Mean, standard deviation (:func:`sample_std`) and the half-width of the 95 % Student's t interval of the mean.
+
+    :param values: the sample (one value per seed, or per episode)
+    :return: ``(mean, std, half_width)``; ``(mean, nan, nan)`` for fewer than two values
     """
     from scipy import stats
 
     x = np.asarray(values, dtype=np.float64)
     mean = float(x.mean())
     if len(x) < 2:
-        return mean, 0.0, float("nan")
-    std = float(x.std(ddof=1))
+        return mean, float("nan"), float("nan")
+    std = sample_std(x)
     return mean, std, float(stats.t.ppf(0.975, len(x) - 1) * std / np.sqrt(len(x)))
 
 
