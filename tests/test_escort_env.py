@@ -582,6 +582,22 @@ def test_render_rgb_array():
         assert parallel_env().render() is None
 
 
+def test_a_frame_depends_only_on_the_state_drawn():
+    """The same episode drawn twice on one env gives the same frames (the layout does not drift)."""
+    env = parallel_env(render_mode="rgb_array")
+    recordings = []
+    for _ in range(2):
+        obs, _ = env.reset(seed=3)
+        policy = ScriptedPolicy(env)
+        frames = [env.render()]
+        for _ in range(3):
+            obs, *_ = env.step(policy(obs))
+            frames.append(env.render())
+        recordings.append(frames)
+    env.close()
+    assert all(np.array_equal(a, b) for a, b in zip(*recordings))
+
+
 @pytest.mark.filterwarnings("ignore:.*non-interactive:UserWarning")
 def test_render_human_draws_every_step_and_closes(monkeypatch):
     """``render_mode="human"``: every step redraws the window's figure (here on the headless Agg backend)."""

@@ -67,8 +67,7 @@ def _model(env_id: str, env_kwargs: dict | None = None) -> MA2DBT:
     ],
 )
 def test_the_video_holds_the_frames_of_the_old_loop(tmp_path, kept_frames, env_id, env_kwargs, make_actor, max_steps, frames):
-    # a fresh env each: the escort map's matplotlib layout settles over its first draws, so a second recording on
-    # the same env differs by a few pixels from the first whatever the loop
+    # a fresh env each, so neither loop sees the other's env state
     old_env, env = (gym.make(env_id, render_mode="rgb_array", **env_kwargs) for _ in range(2))
     try:
         expected = old_record_episode(make_actor(), old_env, seed=3, max_steps=max_steps)

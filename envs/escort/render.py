@@ -44,6 +44,10 @@ class EscortRenderer:
 
         self.plt = plt
         self.fig, self.ax = plt.subplots(figsize=(size_inches, size_inches), dpi=dpi)
+        # tight_layout adjusts the current margins, so each frame starts from the same ones: a frame depends only
+        # on the state drawn, not on the frames drawn before it.
+        params = self.fig.subplotpars
+        self._margins = {key: getattr(params, key) for key in ("left", "right", "bottom", "top", "wspace", "hspace")}
         if self.human:
             plt.ion()
             plt.show(block=False)
@@ -121,6 +125,7 @@ class EscortRenderer:
             color="tab:green" if env.point_safe else "tab:red",
             markeredgewidth=2,
         )
+        self.fig.subplots_adjust(**self._margins)
         self.fig.tight_layout()
         if human:
             self.fig.canvas.draw_idle()
