@@ -111,3 +111,30 @@ def test_an_interrupted_run_resumes_from_its_last_evaluation_point(tmp_path, mon
     ]
     assert rates[0] == pytest.approx(1e-3 * (1 - 256 / 384))
     assert int(float(first[header.index("time/total_timesteps")])) >= 256
+
+
+def test_a_warm_started_run_clones_the_scripted_policy_first(tmp_path):
+    runs, out = tmp_path / "runs", tmp_path / "page.md"
+    argv = ["--budget", "128", "--eval-every", "128", "--eval-episodes", "1", "--n-envs", "2", "--max-cycles", "40"]
+    argv += ["--seeds", "0", "--runs", str(runs), "--out", str(out), "--warm-start", "2", "--warm-start-epochs", "3"]
+    argv += ["--hyperparams", "n_steps:64", "batch_size:64", "policy_kwargs:dict(d_model=16)"]
+    task = {
+        "level": "recon",
+        "seed": 0,
+        "budget": 128,
+        "eval_every": 128,
+        "eval_episodes": 1,
+        "n_envs": 2,
+        "hyperparams": {"n_steps": 64, "batch_size": 64, "policy_kwargs": {"d_model": 16}},
+        "env_kwargs": {"max_cycles": 40},
+        "path": str(runs / "recon" / "seed_0.json"),
+        "warm_start": {"episodes": 2, "epochs": 3},
+    }
+    bench._run_and_store(task)
+    record = json.loads((runs / "recon" / "seed_0.json").read_text())
+    result = record["warm_start_result"]
+    # two scripted episodes of at most 40 steps on seeds 2 and 3 (beside the env seeds 0 and 1)
+    assert result["episodes"] == 2 and 2 <= result["team_steps"] <= 80 and 0.0 <= result["accuracy"] <= 1.0
+    assert bench.same_settings(record, task) and not bench.same_settings(record, {**task, "warm_start": None})
+    bench.main([*argv, "--render-only"])
+    assert "warm start (beyond the paper)" in out.read_text()

@@ -176,17 +176,23 @@ def train_run(task: dict[str, Any]) -> dict[str, Any]:
     curve: list[dict[str, Any]] = []
     resumed_at: list[int] = []
     elapsed = 0.0
+    saved_warm_start: dict[str, Any] = {}
     if checkpoint.exists() and partial_record.exists():
         saved = json.loads(partial_record.read_text())
-        if all(saved.get(k) == v for k, v in task.items() if k != "path"):
+        if same_settings(saved, task):
             # An interrupted run goes on from its last evaluation point: weights, optimizer, value statistics
             # and team-step count from the checkpoint; the envs start fresh episodes, so the continuation is
             # not bit-identical to an uninterrupted run (the record says where it resumed).
             model = MA2DBT.load(checkpoint, env=venv, device="cpu")
             curve, resumed_at, elapsed = saved["curve"], [*saved.get("resumed_at", []), model.num_timesteps], saved["train_s"]
+            saved_warm_start = saved.get("warm_start_result", {})
             print(f"[{level} seed {seed}] resuming at {model.num_timesteps:,} team-steps", flush=True)
+    warm_start: dict[str, Any] = {}
     if not curve:
         model = MA2DBT("MlpPolicy", venv, seed=seed, device="cpu", **with_schedules(task["hyperparams"]))
+        if task.get("warm_start"):
+            warm_start = clone_scripted(model, level, seed, task["n_envs"], env_kwargs, **task["warm_start"])
+            print(f"[{level} seed {seed}] warm start: {warm_start}", flush=True)
     # SB3's training diagnostics (approx_kl, clip_fraction, entropy, explained variance, ...) per update; a resumed
     # run logs beside the first part rather than over it
     train_log = run_path.with_name(f"{run_path.stem}_train")
@@ -209,6 +215,7 @@ def train_run(task: dict[str, Any]) -> dict[str, Any]:
         model.save(checkpoint.with_name(f".{checkpoint.stem}.partial.zip"))
         os.replace(checkpoint.with_name(f".{checkpoint.stem}.partial.zip"), checkpoint)
         progress = {**task, "curve": curve, "resumed_at": resumed_at, "train_s": time.perf_counter() - start}
+        progress["warm_start_result"] = warm_start or saved_warm_start
         write_atomic(partial_record, json.dumps(progress, indent=1))
 
     class Every(BaseCallback):
@@ -228,7 +235,58 @@ def train_run(task: dict[str, Any]) -> dict[str, Any]:
     model.save(partial)
     os.replace(partial, zip_path)  # the final policy, whole or not at all (before the JSON that marks the run done)
     record = {**task, "curve": curve, "train_s": time.perf_counter() - start, "train_log": str(train_log / "progress.csv")}
-    return {**record, "resumed_at": resumed_at}
+    return {**record, "resumed_at": resumed_at, "warm_start_result": warm_start or saved_warm_start}
+
+
+def same_settings(record: dict[str, Any], task: dict[str, Any]) -> bool:
+    """Whether a stored run (finished or partial) was made with this task's settings (its path aside).
+
+    :param record: the stored run
+    :param task: the task
+    :return: True when every setting, the warm start included, agrees
+    """
+    keys = (set(task) | {"warm_start"}) - {"path"}
+    return all(record.get(key) == task.get(key) for key in keys)
+
+
+def clone_scripted(
+    model: Any, level: str, seed: int, n_envs: int, env_kwargs: dict[str, Any], episodes: int, epochs: int = 10
+) -> dict[str, Any]:
+    """Warm-start a run: behaviour cloning of the scripted policy on training-side seeds (issue 14, item 8).
+
+    The scripted policy plays ``episodes`` episodes on seeds ``seed · 1000 + n_envs + j``: beside the run's env
+    seeds (``seed · 1000 + i``, ``i < n_envs``), never an evaluation seed. The policy then clones them
+    (:func:`sb3_ma2dbt.ma2dbt.behaviour_cloning.behaviour_clone`, at the run's batch size).
+
+    :param model: the fresh model
+    :param level: the escort level
+    :param seed: the run's training seed
+    :param n_envs: the run's training envs
+    :param env_kwargs: the env's further arguments
+    :param episodes: demonstration episodes
+    :param epochs: cloning epochs
+    :return: the demonstrations' size and teacher success, and the last epoch's nll and accuracy
+    """
+    import gymnasium as gym
+
+    import envs  # noqa: F401  (registers the ids)
+    from sb3_ma2dbt.common.evaluation import ScriptedActor
+    from sb3_ma2dbt.ma2dbt.behaviour_cloning import behaviour_clone, collect_demonstrations
+
+    seeds = [seed * 1000 + n_envs + j for j in range(episodes)]
+    assert seeds[-1] < (seed + 1) * 1000 and seeds[-1] < EVAL_SEED, "demonstration seeds must stay training seeds"
+    env = gym.make("EscortEnv-v0", level=level, **env_kwargs)
+    demos = collect_demonstrations(env, ScriptedActor(), seeds, model.gamma)
+    env.close()
+    history = behaviour_clone(model, demos, epochs=epochs, batch_size=model.batch_size, seed=seed)
+    return {
+        "episodes": episodes,
+        "epochs": epochs,
+        "team_steps": len(demos.actions),
+        "teacher_success": float(np.mean([m.get("success", 0.0) for m in demos.episode_metrics])),
+        "nll": history[-1]["nll"],
+        "accuracy": history[-1]["accuracy"],
+    }
 
 
 def _checkpoint_paths(run_path: pathlib.Path) -> tuple[pathlib.Path, pathlib.Path]:
@@ -336,6 +394,25 @@ def _goal_line(level: str, finals: dict[str, list[float]], refs: dict[str, dict[
     return f"Goal: {what} within {goal_budget:,} team-steps{budget_note}. {measured}: {verdict}."
 
 
+def _warm_start_text(runs: list[dict[str, Any]]) -> str:
+    """The page's words for a warm start (beyond the paper), or nothing.
+
+    :param runs: one level's finished runs
+    :return: the sentence part
+    """
+    results = [r.get("warm_start_result") or {} for r in runs]
+    if not any(results):
+        return ""
+    first = next(r for r in results if r)
+    accuracy = ", ".join(f"{r.get('accuracy', float('nan')):.2f}" for r in results)
+    return (
+        f"; **warm start (beyond the paper)**: behaviour cloning of {first['episodes']} scripted episodes "
+        f"({first['team_steps']:,} team-steps for seed {runs[0]['seed']}, training-side seeds, teacher success "
+        f"{first['teacher_success']:.2f}), {first['epochs']} epochs, token accuracy after cloning per seed {accuracy}; "
+        "team-step 0 of the curves is the cloned policy, and the budget counts PPO's team-steps only"
+    )
+
+
 def _cpu_model() -> str:
     try:
         for line in pathlib.Path("/proc/cpuinfo").read_text().splitlines():
@@ -394,7 +471,8 @@ def render(
             "",
             f"Training seeds {seeds}, {first['n_envs']} envs, budget {budget:,} team-steps per run, "
             f"{first['eval_episodes']} evaluation episodes; env kwargs {first['env_kwargs']}; hyperparameters: "
-            f"MA2DBT defaults + `{first['hyperparams']}`. Training took {np.mean([r['train_s'] for r in runs]) / 60:.0f} min "
+            f"MA2DBT defaults + `{first['hyperparams']}`{_warm_start_text(runs)}. "
+            f"Training took {np.mean([r['train_s'] for r in runs]) / 60:.0f} min "
             "per run (wall clock, evaluations included).",
             "",
             "| policy | team-steps | " + " | ".join(METRICS[key] for key in COLUMNS[level]) + " |",
@@ -466,6 +544,14 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--runs", default="logs/escort_learning", help="folder of the finished runs (resumable)")
     parser.add_argument("--out", default=str(DEFAULT_OUT), help="the page (PNGs and the raw JSON beside it)")
     parser.add_argument("--render-only", action="store_true", help="render the page from the finished runs")
+    parser.add_argument(
+        "--warm-start",
+        type=int,
+        default=0,
+        metavar="EPISODES",
+        help="beyond the paper: first clone this many scripted episodes (training-side seeds); 0: none",
+    )
+    parser.add_argument("--warm-start-epochs", type=int, default=10, help="behaviour-cloning epochs")
     parser.add_argument("--note", default="", help="a paragraph about the runs, printed on the page")
     return parser
 
@@ -499,9 +585,11 @@ def main(argv: list[str] | None = None) -> None:
                 "env_kwargs": env_kwargs,
                 "path": str(path),
             }
+            if args.warm_start:
+                task["warm_start"] = {"episodes": args.warm_start, "epochs": args.warm_start_epochs}
             if path.exists():
                 done = json.loads(path.read_text())
-                same = all(done.get(k) == v for k, v in task.items() if k != "path")
+                same = same_settings(done, task)
                 if same:
                     continue
                 print(f"{path}: settings differ from this command; training again")

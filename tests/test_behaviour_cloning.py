@@ -1,0 +1,84 @@
+"""Behaviour cloning of the escort env's scripted policy (MA2DBT's optional warm start, issue 14 item 8).
+
+The demonstrations are checked by replaying their actions in a fresh env (same observations, rewards summed by
+hand into the returns); the cloning by the share of teacher tokens the cloned policy picks deterministically.
+"""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import envs  # noqa: F401  (registers the ids)
+from envs.escort import EscortVecEnv
+from sb3_ma2dbt import MA2DBT
+from sb3_ma2dbt.common.evaluation import ScriptedActor
+from sb3_ma2dbt.ma2dbt.behaviour_cloning import allowed, behaviour_clone, collect_demonstrations, discounted_returns
+
+KWARGS = {"level": "recon", "max_cycles": 40}
+
+
+def test_discounted_returns_by_hand():
+    returns = discounted_returns([1.0, 0.0, 2.0], 0.5)
+    assert returns == pytest.approx([1.0 + 0.5 * 0.0 + 0.25 * 2.0, 0.0 + 0.5 * 2.0, 2.0])
+
+
+@pytest.fixture(scope="module")
+def demos():
+    env = gym.make("EscortEnv-v0", **KWARGS)
+    out = collect_demonstrations(env, ScriptedActor(), seeds=[5, 6], gamma=0.9)
+    env.close()
+    return out
+
+
+def test_demonstrations_replay_in_a_fresh_env(demos):
+    lengths = [int(m["length"]) for m in demos.episode_metrics]
+    assert len(demos.observations) == len(demos.actions) == len(demos.returns) == sum(lengths)
+    env = gym.make("EscortEnv-v0", **KWARGS)
+    start = 0
+    for seed, length in zip([5, 6], lengths):
+        obs, _ = env.reset(seed=seed)
+        rewards = []
+        for t in range(length):
+            np.testing.assert_array_equal(obs, demos.observations[start + t])
+            mask = env.unwrapped.action_masks()
+            np.testing.assert_array_equal(mask, demos.action_masks[start + t])
+            obs, reward, terminated, truncated, _ = env.step(demos.actions[start + t])
+            rewards.append(reward)
+        assert terminated or truncated
+        by_hand = sum(0.9**k * r for k, r in enumerate(rewards))
+        assert demos.returns[start] == pytest.approx(by_hand, rel=1e-5)
+        start += length
+    env.close()
+
+
+def _accuracy(model, demos) -> float:
+    predicted, _ = model.predict(demos.observations, deterministic=True, action_masks=demos.action_masks)
+    return float(np.mean(predicted == demos.actions))
+
+
+def test_cloning_makes_the_policy_pick_the_teachers_options(demos):
+    venv = EscortVecEnv(2, seed=0, **KWARGS)
+    model = MA2DBT("MlpPolicy", venv, seed=0, policy_kwargs={"value_norm": True, "d_model": 32})
+    before = _accuracy(model, demos)
+    history = behaviour_clone(model, demos, epochs=60, batch_size=64, learning_rate=3e-3)
+    after = _accuracy(model, demos)
+    assert history[-1]["nll"] < 0.5 * history[0]["nll"]
+    assert history[-1]["value_loss"] < history[0]["value_loss"]
+    assert after > 0.9 and after > before + 0.3, (before, after)
+    venv.close()
+
+
+def test_an_action_outside_the_masks_is_refused(demos):
+    venv = EscortVecEnv(1, seed=0, **KWARGS)
+    model = MA2DBT("MlpPolicy", venv, seed=0, policy_kwargs={"d_model": 16})
+    masks = demos.action_masks.copy()
+    masks[:, : model.policy.nvec_agent[0]] = False  # no flight direction of agent 0 allowed ...
+    masks[:, 0] = True  # ... but option 0, which the teacher may not have taken
+    taken = demos.actions[:, 0] != 0
+    assert taken.any()
+    bad = type(demos)(demos.observations, demos.actions, masks, demos.returns, demos.episode_metrics)
+    assert not allowed(demos.actions, masks, model.policy.nvec_agent)[taken].any()
+    assert allowed(demos.actions, demos.action_masks, model.policy.nvec_agent).all()
+    with pytest.raises(ValueError, match="probability 0"):
+        behaviour_clone(model, bad, epochs=1)
+    venv.close()
