@@ -82,3 +82,17 @@ def test_an_action_outside_the_masks_is_refused(demos):
     with pytest.raises(ValueError, match="probability 0"):
         behaviour_clone(model, bad, epochs=1)
     venv.close()
+
+
+def test_decisions_outside_the_masks_can_be_dropped(demos):
+    nvec = np.array([5, 3, 3])  # recon: flight direction, speed, scan
+    masks = demos.action_masks.copy()
+    width = int(nvec.sum())
+    rows = np.flatnonzero(demos.actions[:, 0] != 0)[:3]  # agent 0 flew: forbid its flight option in three rows
+    masks[rows, demos.actions[rows, 0]] = False
+    bad = type(demos)(demos.observations, demos.actions, masks, demos.returns, demos.episode_metrics)
+    kept, dropped = bad.within_masks(nvec)
+    assert dropped == len(rows) == 3 and len(kept.actions) == len(demos.actions) - 3
+    assert width == masks.shape[1] // (demos.actions.shape[1] // 3)
+    kept_again, none = demos.within_masks(nvec)
+    assert none == 0 and len(kept_again.actions) == len(demos.actions)

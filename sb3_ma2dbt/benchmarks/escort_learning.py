@@ -265,7 +265,8 @@ def clone_scripted(
     :param env_kwargs: the env's further arguments
     :param episodes: demonstration episodes
     :param epochs: cloning epochs
-    :return: the demonstrations' size and teacher success, and the last epoch's nll and accuracy
+    :return: the demonstrations' size (after dropping the scripted decisions outside the masks, counted) and
+        teacher success, and the last epoch's nll and accuracy
     """
     import gymnasium as gym
 
@@ -276,13 +277,14 @@ def clone_scripted(
     seeds = [seed * 1000 + n_envs + j for j in range(episodes)]
     assert seeds[-1] < (seed + 1) * 1000 and seeds[-1] < EVAL_SEED, "demonstration seeds must stay training seeds"
     env = gym.make("EscortEnv-v0", level=level, **env_kwargs)
-    demos = collect_demonstrations(env, ScriptedActor(), seeds, model.gamma)
+    demos, dropped = collect_demonstrations(env, ScriptedActor(), seeds, model.gamma).within_masks(model.policy.nvec_agent)
     env.close()
     history = behaviour_clone(model, demos, epochs=epochs, batch_size=model.batch_size, seed=seed)
     return {
         "episodes": episodes,
         "epochs": epochs,
         "team_steps": len(demos.actions),
+        "dropped_outside_masks": dropped,
         "teacher_success": float(np.mean([m.get("success", 0.0) for m in demos.episode_metrics])),
         "nll": history[-1]["nll"],
         "accuracy": history[-1]["accuracy"],

@@ -39,6 +39,23 @@ class Demonstrations:
     returns: np.ndarray
     episode_metrics: list[dict[str, float]]
 
+    def within_masks(self, nvec_agent: np.ndarray) -> tuple[Demonstrations, int]:
+        """The decisions whose every sub-action is allowed by its masks (a teacher may ignore them).
+
+        The escort env's scripted policy, for one, sometimes flies toward the map's edge where the mask forbids
+        it (the env keeps the UAV on the map); such a decision has probability 0 under the masked policy.
+
+        :param nvec_agent: the options of each of an agent's sub-actions
+        :return: the kept decisions and how many were dropped
+        """
+        if self.action_masks is None:
+            return self, 0
+        keep = allowed(self.actions, self.action_masks, np.asarray(nvec_agent))
+        kept = Demonstrations(
+            self.observations[keep], self.actions[keep], self.action_masks[keep], self.returns[keep], self.episode_metrics
+        )
+        return kept, int((~keep).sum())
+
 
 class _Recorder(gym.Wrapper):
     """Keeps every reward, and the observation, masks and action of every step (a teacher's episodes)."""
@@ -155,7 +172,10 @@ def behaviour_clone(
     if demos.action_masks is not None:
         outside = np.flatnonzero(~allowed(demos.actions, demos.action_masks, np.asarray(policy.nvec_agent)))
         if outside.size:
-            raise ValueError(f"demonstrated actions at rows {outside[:5].tolist()} have probability 0 under their masks")
+            raise ValueError(
+                f"demonstrated actions at rows {outside[:5].tolist()} have probability 0 under their masks "
+                "(Demonstrations.within_masks drops them)"
+            )
     obs = th.as_tensor(demos.observations, device=device)
     actions = th.as_tensor(demos.actions, device=device)
     masks = None if demos.action_masks is None else th.as_tensor(demos.action_masks, device=device)
