@@ -137,4 +137,5 @@ def test_a_warm_started_run_clones_the_scripted_policy_first(tmp_path):
     assert result["episodes"] == 2 and 2 <= result["team_steps"] <= 80 and 0.0 <= result["accuracy"] <= 1.0
     assert bench.same_settings(record, task) and not bench.same_settings(record, {**task, "warm_start": None})
     bench.main([*argv, "--render-only"])
-    assert "warm start (beyond the paper)" in out.read_text()
+    page = out.read_text()
+    assert "warm start (beyond the paper)" in page and "this verdict does not decide it" in page

@@ -495,7 +495,13 @@ def render(
             f"seed {r['seed']}: {v[-1]:.2f} (peak {v.max():.2f} at {steps[int(v.argmax())]:,})" for r, v in zip(runs, values)
         )
         lines += ["", f"Per seed, {METRICS[goal_key]} of the sampled policy at the end of training: {per_seed}.", ""]
-        lines += [_goal_line(level, finals, refs[level], budget), ""]
+        goal = _goal_line(level, finals, refs[level], budget)
+        if any(r.get("warm_start") for r in runs):
+            goal += (
+                " These runs were warm-started from scripted demonstrations (beyond the paper): the goal is about"
+                " learning from scratch, so this verdict does not decide it."
+            )
+        lines += [goal, ""]
         plot_level(level, runs, refs[level], out.parent / f"{out.stem}_{level}.png")
     return "\n".join(lines) + "\n"
 
