@@ -546,3 +546,15 @@ def test_the_registry_is_the_zoos_list_and_every_entry_resolves() -> None:
         assert zoo.config_path(name).is_file(), f"zoo_configs/{name}.yml is missing"
     with pytest.raises(KeyError, match=r"unknown algorithm 'nope'; registered: ma2dbt, ma2dt"):
         registry.algorithm("nope")
+
+
+def test_samplers_move_policy_settings_into_policy_kwargs():
+    import torch.nn as nn
+
+    from sb3_ma2dbt.zoo.hyperparams_opt import convert_maddpg_params, convert_mappo_params
+
+    mappo = convert_mappo_params({"net_arch": "small", "activation_fn": "tanh", "learning_rate": 1e-3})
+    assert mappo == {"learning_rate": 1e-3, "policy_kwargs": {"net_arch": [64, 64], "activation_fn": nn.Tanh}}
+    maddpg = convert_maddpg_params({"net_arch": "small", "gumbel_tau": 0.5, "learning_rate": 1e-3})
+    assert maddpg["policy_kwargs"] == {"net_arch": [64, 64], "gumbel_tau": 0.5}
+    assert "policy_kwargs" not in convert_mappo_params({"learning_rate": 1e-3})

@@ -123,21 +123,28 @@ def make_transformer_sampler(
     return sample
 
 
+def _with_policy_kwargs(hyperparams: dict[str, Any], moved: dict[str, Any]) -> dict[str, Any]:
+    """Move the sampled policy settings into ``policy_kwargs``, each converted (a size name → its layers, ...).
+
+    :param hyperparams: the converted trial, policy settings still at the top level
+    :param moved: policy setting → the function that turns its sampled value into the policy's
+    :return: the same dict, with ``policy_kwargs`` when any setting was sampled
+    """
+    policy_kwargs = {key: convert(hyperparams.pop(key)) for key, convert in moved.items() if key in hyperparams}
+    if policy_kwargs:
+        hyperparams["policy_kwargs"] = policy_kwargs
+    return hyperparams
+
+
 def convert_mappo_params(sampled: dict[str, Any]) -> dict[str, Any]:
     """A trial of :func:`sample_mappo_params` → MAPPO's hyperparameters.
 
     :param sampled: the trial's parameters
     :return: constructor arguments
     """
-    hyperparams = _convert_common(sampled)
-    policy_kwargs: dict[str, Any] = {}
-    if "net_arch" in hyperparams:
-        policy_kwargs["net_arch"] = list(_MLP_SIZES[hyperparams.pop("net_arch")])
-    if "activation_fn" in hyperparams:
-        policy_kwargs["activation_fn"] = _ACTIVATIONS[hyperparams.pop("activation_fn")]
-    if policy_kwargs:
-        hyperparams["policy_kwargs"] = policy_kwargs
-    return hyperparams
+    return _with_policy_kwargs(
+        _convert_common(sampled), {"net_arch": lambda v: list(_MLP_SIZES[v]), "activation_fn": _ACTIVATIONS.__getitem__}
+    )
 
 
 def sample_mappo_params(trial: optuna.Trial, n_actions: int, n_envs: int, additional_args: dict[str, Any]) -> dict[str, Any]:
@@ -162,15 +169,7 @@ def convert_maddpg_params(sampled: dict[str, Any]) -> dict[str, Any]:
     :param sampled: the trial's parameters
     :return: constructor arguments
     """
-    hyperparams = _convert_common(sampled)
-    policy_kwargs: dict[str, Any] = {}
-    if "net_arch" in hyperparams:
-        policy_kwargs["net_arch"] = list(_MLP_SIZES[hyperparams.pop("net_arch")])
-    if "gumbel_tau" in hyperparams:
-        policy_kwargs["gumbel_tau"] = hyperparams.pop("gumbel_tau")
-    if policy_kwargs:
-        hyperparams["policy_kwargs"] = policy_kwargs
-    return hyperparams
+    return _with_policy_kwargs(_convert_common(sampled), {"net_arch": lambda v: list(_MLP_SIZES[v]), "gumbel_tau": float})
 
 
 def sample_maddpg_params(trial: optuna.Trial, n_actions: int, n_envs: int, additional_args: dict[str, Any]) -> dict[str, Any]:
