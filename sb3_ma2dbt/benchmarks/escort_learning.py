@@ -212,8 +212,7 @@ def train_run(task: dict[str, Any]) -> dict[str, Any]:
         shown = ", ".join(f"{key} {row['sampled'][key]:.2f}" for key in COLUMNS[level])
         print(f"[{level} seed {seed}] {row['team_steps']:,} team-steps, {row['wall_s']:.0f} s: {shown}", flush=True)
         # The checkpoint, then the curve that names it: a run stopped here resumes from this point.
-        model.save(checkpoint.with_name(f".{checkpoint.stem}.partial.zip"))
-        os.replace(checkpoint.with_name(f".{checkpoint.stem}.partial.zip"), checkpoint)
+        _save_whole(model, checkpoint)
         progress = {**task, "curve": curve, "resumed_at": resumed_at, "train_s": time.perf_counter() - start}
         progress["warm_start_result"] = warm_start or saved_warm_start
         write_atomic(partial_record, json.dumps(progress, indent=1))
@@ -229,13 +228,21 @@ def train_run(task: dict[str, Any]) -> dict[str, Any]:
     model.learn(task["budget"] - model.num_timesteps, callback=Every(), reset_num_timesteps=not resumed_at)
     if curve[-1]["team_steps"] != model.num_timesteps:
         point()
-    zip_path = run_path.with_suffix(".zip")
-    zip_path.parent.mkdir(parents=True, exist_ok=True)
-    partial = zip_path.with_name(f".{zip_path.stem}.partial.zip")
-    model.save(partial)
-    os.replace(partial, zip_path)  # the final policy, whole or not at all (before the JSON that marks the run done)
+    _save_whole(model, run_path.with_suffix(".zip"))  # the final policy, before the JSON that marks the run done
     record = {**task, "curve": curve, "train_s": time.perf_counter() - start, "train_log": str(train_log / "progress.csv")}
     return {**record, "resumed_at": resumed_at, "warm_start_result": warm_start or saved_warm_start}
+
+
+def _save_whole(model: Any, path: pathlib.Path) -> None:
+    """Save a model zip whole or not at all (a partial file, then a rename).
+
+    :param model: the model
+    :param path: the zip's path
+    """
+    path.parent.mkdir(parents=True, exist_ok=True)
+    partial = path.with_name(f".{path.stem}.partial.zip")
+    model.save(partial)
+    os.replace(partial, path)
 
 
 def same_settings(record: dict[str, Any], task: dict[str, Any]) -> bool:

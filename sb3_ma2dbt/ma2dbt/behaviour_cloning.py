@@ -195,7 +195,9 @@ def behaviour_clone(
         for index in batches:
             index_t = th.as_tensor(index, device=device)
             batch_masks = None if masks is None else masks[index_t]
-            values, log_prob, _ = policy.evaluate_actions(obs[index_t], actions[index_t], batch_masks)  # (B, n), (B, L)
+            # One teacher-forced pass (what evaluate_actions runs) gives the taken tokens' and every option's log π.
+            values, tokens, log_p = policy._teacher_forced(obs[index_t], actions[index_t], batch_masks)  # (B, n), (B, L)
+            log_prob = th.gather(log_p, 2, tokens.unsqueeze(-1)).squeeze(-1)  # (B, L)
             nll = -log_prob.mean()
             value_loss = model._value_loss(returns[index_t], values)
             loss = nll + vf_coef * value_loss
@@ -204,9 +206,7 @@ def behaviour_clone(
             th.nn.utils.clip_grad_norm_(policy.parameters(), model.max_grad_norm)
             optimizer.step()
             with th.no_grad():
-                _, tokens, probs = policy.token_probs(obs[index_t], actions[index_t], batch_masks)
-                taken = th.gather(probs, 2, tokens.unsqueeze(-1)).squeeze(-1)
-                accuracy = (taken >= probs.max(dim=-1).values).float().mean()
+                accuracy = (log_prob >= log_p.max(dim=-1).values).float().mean()
             sums["nll"] += float(nll.detach()) * len(index)
             sums["value_loss"] += float(value_loss.detach()) * len(index)
             sums["accuracy"] += float(accuracy) * len(index)
