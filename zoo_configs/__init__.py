@@ -1,1 +1,3 @@
-"""RL Zoo hyperparameter files of sb3_ma2dbt's algorithms, one ``<algo>.yml`` each (the package ``sb3_ma2dbt.zoo_configs``)."""
+"""RL Zoo hyperparameter files (the package ``sb3_ma2dbt.zoo_configs``): one ``<algo>.yml`` per algorithm of
+sb3_ma2dbt (and SB3's ``ppo.yml`` for the experiment grids), and ``toy_learning.yml``, the settings of
+``python -m sb3_ma2dbt.benchmarks.toy_learning``."""

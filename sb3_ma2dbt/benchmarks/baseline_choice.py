@@ -4,8 +4,9 @@ Every baseline of :data:`sb3_ma2dbt.ma2dbt.baselines.BASELINES` (or those of ``-
 the same settings, ``--seeds`` runs of ``--budget`` decisions each, and is evaluated with stochastic actions on
 seeds separate from training.
 
-* A toy env (default Go Together): :mod:`sb3_ma2dbt.benchmarks.toy_learning`'s settings (split view, k = 1),
-  20 evaluation episodes on seeds 10000–10019. Writes ``docs/results/baseline_choice.md``.
+* A toy env (default Go Together): :mod:`sb3_ma2dbt.benchmarks.toy_learning`'s settings (its section ``ma2dbt`` of
+  ``zoo_configs/toy_learning.yml``; split view, k = 1), 20 evaluation episodes on seeds 10000–10019. Writes
+  ``docs/results/baseline_choice.md``.
 * ``--env EscortEnv-v0``: the escort mission at ``--level`` with episodes of ``--max-cycles`` steps,
   :data:`ESCORT_KWARGS` (the paper's actor and critic learning rates and minibatch, 8 env copies),
   ``--eval-episodes`` episodes on seeds 10000, 10001, …; the table adds the env's episode metrics
@@ -22,7 +23,7 @@ import numpy as np
 import torch as th
 from stable_baselines3.common.env_util import make_vec_env
 
-from sb3_ma2dbt.benchmarks.toy_learning import evaluate, make_model, random_returns
+from sb3_ma2dbt.benchmarks.toy_learning import EVAL_SEEDS, evaluate, make_model, random_returns, settings
 from sb3_ma2dbt.common.evaluation import Actor, ModelActor, RandomActor, episode_means, play, sample_std
 from sb3_ma2dbt.common.save_util import write_page
 from sb3_ma2dbt.info import markdown
@@ -140,14 +141,16 @@ def main(argv: list[str] | None = None) -> None:
     table = "\n".join(lines)
     print(table)
     seeds = " ".join(map(str, args.seeds))
+    toy_settings = {key: value for key, value in settings("ma2dbt", args.env, 1).items() if key != "baseline"}
     page = f"""# Choosing MA2DBT's default baseline
 
 Command: `python -m sb3_ma2dbt.benchmarks.baseline_choice --env {args.env} --budget {args.budget} --seeds {seeds}`
 
 MA2DBT with each advantage baseline on `{args.env}` (k = 1, split view), {args.budget} decisions per run with the
-settings of `sb3_ma2dbt/benchmarks/toy_learning.py` (8 env copies, n_steps 64, batch 128, 10 epochs, lr 2e-4,
-d_model 32; critic lr 1e-4, λ 0.8, τ 0.01); training seeds {args.seeds}; evaluation: mean return of 20 stochastic
-episodes on seeds 10000–10019; ± is the sample standard deviation (ddof = 1) over training seeds.
+toy benchmark's settings (`zoo_configs/toy_learning.yml`, section `ma2dbt`: `{toy_settings}`, the baseline replaced;
+MA2DBT's defaults otherwise: critic lr 1e-4, λ 0.8, τ 0.01); training seeds {args.seeds}; evaluation: mean return of
+{len(EVAL_SEEDS)} stochastic episodes on seeds {EVAL_SEEDS[0]}–{EVAL_SEEDS[-1]}; ± is the sample standard deviation
+(ddof = 1) over training seeds.
 
 {table}
 

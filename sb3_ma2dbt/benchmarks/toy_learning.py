@@ -4,7 +4,7 @@ The comparison environments of the paper (section IV.A; ``envs/cleaner.py``, ``e
 ``envs/go_together.py`` and the football stand-in ``envs/empty_goal.py``) as composite-action tasks: one decision
 chooses the next k primitive steps of every agent (``envs/composite.py``). For each env and k in {1, 3}:
 
-* **MA2DBT** on the split view (k tokens per agent), the package's default critic baseline;
+* **MA2DBT** on the split view (k tokens per agent), the ``gae`` baseline (the package default);
 * **MAT** (the preset of ``sb3_ma2dbt.ma2dbt.presets``): one token per agent over the product of its k
   sub-actions (4^3 = 64 options per agent for the grids, 19^3 = 6,859 for football at k = 3);
 * **random**: uniformly random composite actions (so uniformly random primitives).
@@ -15,11 +15,23 @@ samples its actions; the torch generator is seeded before each evaluation so a r
 k = 4 (19^4 = 130,321 options per decision): the split view trains (4 tokens of 19); the product view's facts —
 parameters, head size, peak memory, time per decision and per update — are measured in fresh subprocesses.
 Writes ``docs/results/toy_envs.md``.
+
+Where each setting lives:
+
+* the hyperparameters of each algorithm on each env and k (env copies, policy, rollout length, minibatch, epochs,
+  learning rate, width, baseline, reward scaling) — ``zoo_configs/toy_learning.yml`` (:data:`SETTINGS_FILE`,
+  shipped in the wheel with the other zoo configs), read and checked once at import by :func:`load_settings`
+  with the zoo's config checks (so this module needs the ``zoo`` extra);
+* the comparison's protocol, the same for every row — the budgets, the "clearly better than random" margins and
+  the env kwargs — in :data:`CONFIGS`; the evaluation seeds in :data:`EVAL_SEEDS`; the k's, training seeds and
+  any ``--budget`` on the command line;
+* how the settings were chosen (training seed 0 only): ``docs/results/toy_envs_tuning.md``.
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import multiprocessing
 import resource
@@ -28,11 +40,13 @@ import subprocess
 import sys
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 import torch as th
+import yaml
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecNormalize
 
@@ -40,15 +54,30 @@ from sb3_ma2dbt import MA2DBT, MAT
 from sb3_ma2dbt.common.evaluation import ModelActor, RandomActor, play, sample_std, t_interval
 from sb3_ma2dbt.common.save_util import write_page
 from sb3_ma2dbt.info import markdown
+from sb3_ma2dbt.zoo import (
+    CONFIG_DIR,
+    ZOO_KEYS,
+    ZooInputError,
+    accepted_arguments,
+    check_hyperparameters,
+    check_policy_kwargs,
+)
+from sb3_ma2dbt.zoo.errors import did_you_mean
 
 __all__ = [
+    "ALGORITHMS",
     "CONFIGS",
     "EVAL_SEEDS",
+    "SETTINGS",
+    "SETTINGS_FILE",
     "ToyConfig",
+    "env_kwargs",
     "evaluate",
+    "load_settings",
     "make_model",
     "product_view_facts",
     "random_returns",
+    "settings",
     "train",
 ]
 
@@ -56,101 +85,173 @@ __all__ = [
 EVAL_SEEDS: tuple[int, ...] = tuple(range(10_000, 10_020))
 #: Seed of the random policy's action sampler.
 RANDOM_POLICY_SEED = 12_345
-#: Team-steps (decisions) per rollout and env copy, copies per run.
-N_STEPS, N_ENVS = 64, 8
+#: The algorithms the benchmark trains: the sections of :data:`SETTINGS_FILE`.
+ALGORITHMS: dict[str, type[MA2DBT]] = {"ma2dbt": MA2DBT, "mat": MAT}
+#: The hyperparameters of every algorithm and env (RL Zoo format; the file's header says how it reads).
+SETTINGS_FILE = CONFIG_DIR / "toy_learning.yml"
+#: The key of an entry that holds the replacements at one k.
+PER_K = "per_k"
+#: RL Zoo keys an entry may hold (every other key is an argument of the algorithm, checked as such).
+_ENTRY_ZOO_KEYS = frozenset({"n_envs", "policy", "policy_kwargs", "normalize"})
+#: RL Zoo keys the benchmark does not read, and where that setting lives instead.
+_NOT_IN_ENTRY = {
+    "n_timesteps": "the budgets are CONFIGS' (sb3_ma2dbt/benchmarks/toy_learning.py) or --budget",
+    "env_kwargs": "the env kwargs are CONFIGS' and k is --ks",
+}
 
 
 @dataclass(frozen=True)
 class ToyConfig:
-    """How one env is trained and judged.
+    """How one env is compared: the protocol of every row, not an algorithm's hyperparameters.
+
+    The hyperparameters are in :data:`SETTINGS_FILE`; these stay here as a grid spec of ``experiments/`` holds
+    its budget and env kwargs apart from the zoo configs.
 
     :param budget: training decisions (team-steps summed over the env copies) per k, for the tests and the page
     :param margin: how much higher than the random policy's mean return (same eval seeds) counts as clearly better
-    :param baseline: MA2DBT's advantage (``"gae"``, the package default)
-    :param normalize_reward: train on SB3's ``VecNormalize`` reward scaling (no observation normalisation; the
-        evaluation sees the raw env). MA2DBT's critic baselines cannot run on a ``VecNormalize`` (it hides the
-        envs' ``reset_infos``, where the critic reads the state), so this goes with ``baseline="gae"``
-    :param ma2dbt_kwargs: MA2DBT arguments of this env, over :data:`MA2DBT_KWARGS`
-    :param ma2dbt_kwargs_per_k: MA2DBT arguments of this env at one k, over ``ma2dbt_kwargs``
-    :param env_kwargs: keyword arguments of the env (its horizon)
+    :param env_kwargs: keyword arguments of the env besides ``steps_per_decision`` (the k), for every policy
     """
 
     budget: dict[int, int]
     margin: float
-    baseline: str = "gae"
-    normalize_reward: bool = False
-    ma2dbt_kwargs: dict[str, Any] = field(default_factory=dict)
-    ma2dbt_kwargs_per_k: dict[int, dict[str, Any]] = field(default_factory=dict)
     env_kwargs: dict[str, Any] = field(default_factory=dict)
 
 
-#: Per env: budget per k (the slow tests' and the page's), the "clearly better than random" margin, MA2DBT's
-#: baseline, reward scaling and settings. Fire fighter's rewards are about -36 per step (returns in the thousands),
-#: too large for the value head unscaled. The settings were chosen on training seed 0 only; each number below is the
-#: mean evaluation return (random: Go Together -78.65 / -76.65, Cleaner 25.9, football 0.10 / 0.15) of
-#: ``evaluate(make_model("ma2dbt", env_id, k, 0, **overrides).learn(budget), env_id, k).mean()``:
-#:
-#: * Go Together, k = 3: lr 2e-4 -57.8 (16,384 decisions) and -50.8 (65,536); lr 3e-4 width 64 -55.8 (32,768);
-#:   lr 5e-4 -62.0 (32,768); lr 1e-3 +7.3 (32,768). k = 1, 16,384 decisions: lr 2e-4 +0.65, 5e-4 +2.5, 1e-3 -64.3.
-#: * Cleaner, k = 1, lr 3e-4 width 64: 32.25 (40,000 decisions), 36.45 (80,000); lr 1e-3 width 64: 31.25 (40,000).
-#: * Fire fighter, lr 3e-4, 40,000 decisions: k = 1 -2648, k = 3 -2995 (random -3796, -3474).
-#: * Football stand-in (k = 1 / 3): lr 2e-4 width 32, 8,192 decisions: 0.10 / 0.20; lr 3e-4 width 64, 32,768
-#:   decisions: 0.75 / 0.90; lr 1e-3 width 64, k = 3, 32,768 decisions: 0.85.
-#:
-#: With the earlier shared settings (lr 2e-4, width 32, 4-8k decisions, the counterfactual baseline) MA2DBT stayed
-#: at or below random on Cleaner and Fire Fighter.
-_WIDE: dict[str, Any] = {"learning_rate": 3e-4, "policy_kwargs": {"d_model": 64}}
+#: Per env: budget per k (the slow tests' and the page's) and the "clearly better than random" margin. How the
+#: budgets and the settings of :data:`SETTINGS_FILE` were chosen: ``docs/results/toy_envs_tuning.md``.
 CONFIGS: dict[str, ToyConfig] = {
-    "Cleaner-v0": ToyConfig(budget={1: 80_000, 3: 40_000}, margin=5.0, ma2dbt_kwargs=_WIDE),
-    "FireFighter-v0": ToyConfig(
-        budget={1: 40_000, 3: 40_000}, margin=250.0, normalize_reward=True, ma2dbt_kwargs={"learning_rate": 3e-4}
-    ),
-    "GoTogether-v0": ToyConfig(budget={1: 16_384, 3: 32_768}, margin=30.0, ma2dbt_kwargs_per_k={3: {"learning_rate": 1e-3}}),
-    "EmptyGoal-v0": ToyConfig(budget={1: 32_768, 3: 32_768}, margin=0.15, ma2dbt_kwargs=_WIDE),
+    "Cleaner-v0": ToyConfig(budget={1: 80_000, 3: 40_000}, margin=5.0),
+    "FireFighter-v0": ToyConfig(budget={1: 40_000, 3: 40_000}, margin=250.0),
+    "GoTogether-v0": ToyConfig(budget={1: 16_384, 3: 32_768}, margin=30.0),
+    "EmptyGoal-v0": ToyConfig(budget={1: 32_768, 3: 32_768}, margin=0.15),
 }
 
-#: MA2DBT's training arguments on these envs (the package defaults otherwise). With lr 5e-4 and 4 epochs go
-#: together's policy jumped between iterations and training seed 0 stayed at random's level (seeds 1 and 2 learned);
-#: lr 2e-4 with 10 epochs learned on seed 0.
-MA2DBT_KWARGS: dict[str, Any] = {
-    "n_steps": N_STEPS,
-    "batch_size": 128,
-    "n_epochs": 10,
-    "learning_rate": 2e-4,
-    "policy_kwargs": {"d_model": 32},
-}
-#: MAT's (the preset's training defaults otherwise: 15 epochs, one minibatch per rollout, lr 5e-4).
-MAT_KWARGS: dict[str, Any] = {"n_steps": N_STEPS}
+
+def _check_entry(algo: str, entry: dict[str, Any], where: str) -> None:
+    """Raise :class:`~sb3_ma2dbt.zoo.ZooInputError` for a key of ``entry`` that the benchmark would not use.
+
+    :param algo: the section (``"ma2dbt"`` or ``"mat"``)
+    :param entry: the entry at one k (``per_k`` already applied)
+    :param where: ``"<file> entry <algo>/<env id>"`` for the message
+    """
+    for key, instead in _NOT_IN_ENTRY.items():
+        if key in entry:
+            raise ZooInputError(f"{where}: key {key!r} is not read by the toy benchmark: {instead}")
+    cls = ALGORITHMS[algo]
+    check_hyperparameters(algo, cls, entry, where)
+    unused = sorted((ZOO_KEYS - _ENTRY_ZOO_KEYS) & set(entry))
+    if unused:
+        raise ZooInputError(
+            f"{where}: key {unused[0]!r} is not read by the toy benchmark (it reads {sorted(_ENTRY_ZOO_KEYS)})"
+        )
+    for key in ("n_envs", "policy"):
+        if key not in entry:
+            raise ZooInputError(f"{where}: no {key!r}")
+    if entry["policy"] not in cls.policy_aliases:
+        raise ZooInputError(f"{where}: unknown policy {entry['policy']!r}; choose one of {list(cls.policy_aliases)}")
+    if not isinstance(entry.get("policy_kwargs", {}), dict):
+        raise ZooInputError(f"{where}: policy_kwargs must be a mapping here, got {entry['policy_kwargs']!r}")
+    check_policy_kwargs(cls, entry, where)
+    normalize = entry.get("normalize", False)
+    if isinstance(normalize, dict):
+        valid = sorted((accepted_arguments(VecNormalize) or set()) - {"venv"})
+        for key in normalize:
+            if key not in valid:
+                raise ZooInputError(f"{where}: unknown normalize key {key!r} for VecNormalize{did_you_mean(key, valid)}")
+    elif not isinstance(normalize, bool):
+        raise ZooInputError(f"{where}: normalize must be true, false or a mapping of VecNormalize's arguments")
 
 
-def make_model(algo: str, env_id: str, k: int, seed: int, n_envs: int = N_ENVS, **overrides: Any) -> MA2DBT:
-    """An untrained model on ``n_envs`` DummyVecEnv copies of ``env_id`` (split view, k steps per decision).
+def load_settings(path: str | Path) -> dict[str, dict[str, dict[str, Any]]]:
+    """Read and check the benchmark's hyperparameters (the format: the header of ``zoo_configs/toy_learning.yml``).
+
+    Every entry is checked as it will be built at every k it names and at any other k: an unknown key (of the
+    algorithm, of its policy or of ``VecNormalize``), an RL Zoo key the benchmark does not read, a missing section
+    or env are errors naming the file, the entry and the key.
+
+    :param path: the YAML file
+    :return: algorithm → env id → entry (its ``per_k`` a mapping k → replacements)
+    :raises ZooInputError: for anything the benchmark would not build as written
+    """
+    with open(path) as f:
+        document = yaml.safe_load(f) or {}
+    if not isinstance(document, dict):
+        raise ZooInputError(f"{path}: expected a mapping of algorithm sections, got {type(document).__name__}")
+    for algo in document:
+        if algo not in ALGORITHMS:
+            raise ZooInputError(f"{path}: unknown algorithm section {algo!r}{did_you_mean(str(algo), list(ALGORITHMS))}")
+    for algo in ALGORITHMS:
+        section = document.get(algo)
+        if not isinstance(section, dict):
+            raise ZooInputError(f"{path}: no section {algo!r} (a mapping of env id → entry)")
+        for env_id in section:
+            if env_id not in CONFIGS:
+                raise ZooInputError(f"{path}: {algo}: unknown env {env_id!r}{did_you_mean(str(env_id), list(CONFIGS))}")
+        for env_id in CONFIGS:
+            where = f"{path} entry {algo}/{env_id}"
+            entry = section.get(env_id)
+            if not isinstance(entry, dict):
+                raise ZooInputError(f"{where}: missing (every env of CONFIGS needs an entry)")
+            per_k = entry.get(PER_K, {})
+            if not isinstance(per_k, dict) or not all(isinstance(k, int) and k >= 1 for k in per_k):
+                raise ZooInputError(f"{where}: {PER_K} must map k (an integer ≥ 1) to replacements, got {per_k!r}")
+            base = {key: value for key, value in entry.items() if key != PER_K}
+            _check_entry(algo, base, where)
+            for k, replacements in per_k.items():
+                if not isinstance(replacements, dict) or PER_K in replacements:
+                    raise ZooInputError(f"{where} at k = {k}: expected a mapping of replacements, got {replacements!r}")
+                _check_entry(algo, {**base, **replacements}, f"{where} at k = {k}")
+    return document
+
+
+#: :data:`SETTINGS_FILE`, read and checked once (at import).
+SETTINGS: dict[str, dict[str, dict[str, Any]]] = load_settings(SETTINGS_FILE)
+
+
+def settings(algo: str, env_id: str, k: int) -> dict[str, Any]:
+    """One algorithm's settings on one env at one k: its entry of :data:`SETTINGS`, ``per_k`` applied.
+
+    :param algo: ``"ma2dbt"`` or ``"mat"``
+    :param env_id: a registered id of :data:`CONFIGS`
+    :param k: primitive steps per decision
+    :return: a fresh copy: ``n_envs``, ``policy``, maybe ``normalize``, and the algorithm's arguments
+    """
+    if algo not in SETTINGS:
+        raise ZooInputError(f"unknown algorithm {algo!r}; choose one of {list(SETTINGS)}")
+    entry = SETTINGS[algo][env_id]
+    base = {key: value for key, value in entry.items() if key != PER_K}
+    return copy.deepcopy({**base, **entry.get(PER_K, {}).get(k, {})})
+
+
+def env_kwargs(env_id: str, k: int) -> dict[str, Any]:
+    """The env's keyword arguments at k steps per decision (the same for every policy, random included).
+
+    :param env_id: a registered id of :data:`CONFIGS`
+    :param k: primitive steps per decision
+    :return: ``steps_per_decision`` and the env kwargs of :data:`CONFIGS`
+    """
+    return {"steps_per_decision": k, **CONFIGS[env_id].env_kwargs}
+
+
+def make_model(algo: str, env_id: str, k: int, seed: int, n_envs: int | None = None, **overrides: Any) -> MA2DBT:
+    """An untrained model on DummyVecEnv copies of ``env_id`` (k steps per decision) with :func:`settings`.
 
     :param algo: ``"ma2dbt"`` or ``"mat"``
     :param env_id: a registered id of :data:`CONFIGS`
     :param k: primitive steps per decision
     :param seed: training seed (env copies and networks)
-    :param n_envs: env copies
-    :param overrides: arguments overriding :data:`MA2DBT_KWARGS` / :data:`MAT_KWARGS`
+    :param n_envs: env copies (None: the entry's ``n_envs``)
+    :param overrides: arguments of the algorithm overriding the entry's
     :return: the model
     """
-    env_kwargs = {"steps_per_decision": k, **CONFIGS[env_id].env_kwargs}
-    venv = make_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs)
-    config = CONFIGS[env_id]
-    if config.normalize_reward:
-        venv = VecNormalize(venv, norm_obs=False, norm_reward=True, gamma=0.99)
-    if algo == "ma2dbt":
-        kwargs = {
-            **MA2DBT_KWARGS,
-            "baseline": config.baseline,
-            **config.ma2dbt_kwargs,
-            **config.ma2dbt_kwargs_per_k.get(k, {}),
-            **overrides,
-        }
-        return MA2DBT("MlpPolicy", venv, seed=seed, device="cpu", **kwargs)
-    if algo == "mat":
-        return MAT("MlpPolicy", venv, seed=seed, device="cpu", **{**MAT_KWARGS, **overrides})
-    raise ValueError(f"Unknown algorithm {algo!r}; choose 'ma2dbt' or 'mat'.")
+    entry = settings(algo, env_id, k)
+    copies = entry.pop("n_envs")
+    policy = entry.pop("policy")
+    normalize = entry.pop("normalize", False)
+    venv = make_vec_env(env_id, n_envs=copies if n_envs is None else n_envs, seed=seed, env_kwargs=env_kwargs(env_id, k))
+    if normalize:
+        venv = VecNormalize(venv, **(normalize if isinstance(normalize, dict) else {}))
+    return ALGORITHMS[algo](policy, venv, seed=seed, device="cpu", **{**entry, **overrides})
 
 
 def train(algo: str, env_id: str, k: int, seed: int, budget: int | None = None) -> MA2DBT:
@@ -179,8 +280,7 @@ def evaluate(model: MA2DBT | None, env_id: str, k: int, seeds: tuple[int, ...] =
     :return: the returns, one per seed
     """
     actor = RandomActor(RANDOM_POLICY_SEED) if model is None else ModelActor(model, deterministic=False)
-    env_kwargs = {"steps_per_decision": k, **CONFIGS[env_id].env_kwargs}
-    results = play(actor, env_id, seeds, env_kwargs, generator_seed=RANDOM_POLICY_SEED)
+    results = play(actor, env_id, seeds, env_kwargs(env_id, k), generator_seed=RANDOM_POLICY_SEED)
     return np.asarray([r.values["return"] for r in results])
 
 
@@ -289,6 +389,23 @@ def _facts_table(facts: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def _settings_text(algo: str, env_ids: list[str], ks: list[int]) -> str:
+    """The page's account of one algorithm's settings: per env, the ks that share settings and those settings.
+
+    :param algo: ``"ma2dbt"`` or ``"mat"``
+    :param env_ids: the envs of the run
+    :param ks: the ks of the run
+    :return: ``"Cleaner-v0 (k = 1, 3): `{...}`; ..."``
+    """
+    parts = []
+    for env_id in env_ids:
+        groups: dict[str, list[int]] = {}
+        for k in ks:
+            groups.setdefault(repr(settings(algo, env_id, k)), []).append(k)
+        parts += [f"{env_id} (k = {', '.join(map(str, group))}): `{text}`" for text, group in groups.items()]
+    return "; ".join(parts)
+
+
 def _train_and_score(algo: str, env_id: str, k: int, seed: int, budget: int) -> tuple[float, float]:
     """Train one run and evaluate it (one torch thread; a pool worker or the main process).
 
@@ -377,13 +494,6 @@ def main(argv: list[str] | None = None) -> None:
     print(table)
     total_min = (time.perf_counter() - script_start) / 60
     command = "python -m sb3_ma2dbt.benchmarks.toy_learning " + " ".join(argv if argv is not None else sys.argv[1:])
-    per_env = "; ".join(
-        f"{env_id}: `{c.baseline}`{' on VecNormalize reward scaling' if c.normalize_reward else ''}"
-        f"{', ' + str(c.ma2dbt_kwargs) if c.ma2dbt_kwargs else ''}"
-        f"{''.join(f', at k = {k}: {kw}' for k, kw in c.ma2dbt_kwargs_per_k.items())}"
-        for env_id, c in CONFIGS.items()
-        if env_id in args.envs
-    )
     budget_text = (
         f"{args.budget:,} decisions" if args.budget else "the budgets of `CONFIGS` (column 4; the same as the slow tests')"
     )
@@ -396,11 +506,12 @@ Envs (``envs/``, [the env page](../toy_envs.md)): `Cleaner-v0` (2 agents, 200 st
 `academy_empty_goal`, not GRF; 1 player, 19 actions, 400 steps), each with k primitive steps per decision. A
 return is the summed primitive reward of one episode, so the numbers are comparable across k.
 
-- Training: {N_ENVS} DummyVecEnv copies, training seeds {args.seeds} (env copies and networks), {budget_text}
-  (team-steps summed over copies) per run.
-  MA2DBT: split view, {MA2DBT_KWARGS}, per env ({per_env}).
-  MAT: the `MAT` preset (product view,
-  vanilla block, GAE, 15 epochs, one minibatch per rollout, lr 5e-4), n_steps {N_STEPS}, at k in {args.mat_ks}
+- Training: DummyVecEnv copies (`n_envs` below), training seeds {args.seeds} (env copies and networks),
+  {budget_text} (team-steps summed over copies) per run; the settings of `zoo_configs/toy_learning.yml`
+  (the algorithm's defaults otherwise), per env and k:
+  MA2DBT (split view): {_settings_text("ma2dbt", args.envs, args.ks)}.
+  MAT (the `MAT` preset: product view, vanilla block, GAE, 15 epochs, one minibatch per rollout, lr 5e-4, unless
+  set here), at k in {args.mat_ks}: {_settings_text("mat", args.envs, args.mat_ks)}
   (at k = 1 the product view is the split view: one token of 4 or 19 options per agent).
 - Evaluation: one episode on each of the seeds {EVAL_SEEDS[0]}–{EVAL_SEEDS[-1]} (never used in training),
   **stochastic** policy (`predict(deterministic=False)`, torch generator seeded with {RANDOM_POLICY_SEED} first); a
