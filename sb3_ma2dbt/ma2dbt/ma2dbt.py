@@ -87,15 +87,13 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
     :param baseline: the per-token advantage X̂ (section III.C): ``"gae"`` (V only, the default),
         ``"q_minus_v"`` (eq. 18), ``"counterfactual"`` (eq. 19, the paper's form), ``"counterfactual_prefix"``
         (eq. 19 with Q conditioned on the earlier tokens: unbiased for an autoregressive policy) or
-        ``"optimal"`` (eq. 21). The default is the one that measured best so far: on
-        ``CoordinationGame-v0(n_contexts=1, trap=False)``, 3000 team-steps, seeds 0–2, ``gae`` reached the
-        optimum in 3/3 runs, ``counterfactual`` in 0/3 (2/3 with ``critic_learning_rate=1e-3``); on
-        ``GoTogether-v0``, 8192 decisions, seeds 0–2, ``gae`` returned −4.0 ± 1.8 against −29 to −59 for the
-        critic baselines (random −78.7; ``docs/results/baseline_choice.md``): the critic lags the actor at small
-        budgets; on ``EscortEnv-v0`` (full mission, 250-step episodes, 16,384 team-steps, seeds 0–1), ``gae``
-        returned 2.35 ± 0.06, ``counterfactual`` 2.27 ± 1.16, ``counterfactual_prefix`` 2.14 ± 1.29, ``optimal``
-        1.40 ± 0.22 (random 1.53; ``docs/results/baseline_choice_escort.md``): no critic baseline did better, at
-        a budget far below the paper's 5M steps.
+        ``"optimal"`` (eq. 21). The default is the one that measured best in this package's comparisons of the
+        baselines at small budgets (``docs/results/baseline_choice.md`` on a toy env,
+        ``docs/results/baseline_choice_escort.md`` on the escort mission, both written by
+        ``python -m sb3_ma2dbt.benchmarks.baseline_choice``), far below the paper's budgets; the paper compares
+        the baselines in its section IV.B.2 ("The influence of different baselines": Fig. 7 on the escort
+        mission, where ``counterfactual`` did best and is the paper's choice, which ``zoo_configs/ma2dbt.yml``
+        keeps to reproduce it; Fig. 8 on the toy envs).
     :param critic_learning_rate: learning rate of the Q critic's own Adam (the paper: 1e-4)
     :param critic_lambda: λ of the critic's TD(λ) targets (pymarl's COMA: 0.8)
     :param critic_tau: Polyak coefficient of the target critic, applied after **every critic optimizer
