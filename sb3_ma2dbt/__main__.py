@@ -30,8 +30,8 @@ from sb3_ma2dbt.common.evaluation import evaluate_batch, model_batch_act, random
 ESCORT_ID = "EscortEnv-v0"
 #: First evaluation seed (training seeds are ``seed · 1000 + i``, far below).
 EVAL_SEED = 1_000_000
-#: Settings of the main job (MA2DBT's defaults otherwise); on the recon level they took MA2DBT from random's
-#: 0.6 located radars to 2-4 within 20k-60k team-steps (docs/results/escort_learning.md).
+#: Settings of the main job (MA2DBT's defaults otherwise); why these: ``docs/performance.md``, "The main job's
+#: settings"; what they learn on the escort levels: ``docs/results/escort_learning.md``.
 MAIN_JOB_SETTINGS: dict[str, Any] = {"n_steps": 128, "learning_rate": 1e-3, "n_epochs": 5, "gamma": 0.995}
 #: Columns of the escort table per level: (metric key, header).
 ESCORT_COLUMNS = {
