@@ -2,7 +2,8 @@
 
 Each policy plays the same N seeded episodes (env seeds ``--seed``, ``--seed`` + 1, …; torch and numpy are
 reseeded likewise at each episode, so stochastic actions are reproducible) on one env of the team view, and
-gets one row of mean ± std over the episodes of:
+gets one row of mean ± std over the episodes (the sample standard deviation, ``ddof = 1``, as on every benchmark
+page: :func:`~sb3_ma2dbt.common.evaluation.sample_std`; ``nan`` for a single episode, which shows no spread) of:
 
 * **decision time** — seconds per joint decision, measured around the policy's call (``model.predict`` with
   the env's action masks, or the scripted policy), one torch thread by default, after one untimed warm-up
@@ -53,7 +54,7 @@ import numpy as np
 import torch as th
 from stable_baselines3.common.base_class import BaseAlgorithm
 
-from sb3_ma2dbt.common.evaluation import EpisodeResult, ModelActor, ScriptedActor, evaluate_actor
+from sb3_ma2dbt.common.evaluation import EpisodeResult, ModelActor, ScriptedActor, evaluate_actor, sample_std
 from sb3_ma2dbt.common.extras import missing_extra
 from sb3_ma2dbt.common.save_util import as_zip_path, saved_algorithm
 from sb3_ma2dbt.info import system_info
@@ -197,14 +198,15 @@ class PolicyResult:
         return ["decision_time", *metric_keys, "return", "length"]
 
     def summary(self) -> dict[str, dict[str, float]]:
-        """Mean and std (over episodes, ``ddof=0``) of every column.
+        """Mean and sample standard deviation over episodes (:func:`~sb3_ma2dbt.common.evaluation.sample_std`,
+        ``ddof=1``) of every column.
 
-        :return: column → ``{"mean": …, "std": …}``
+        :return: column → ``{"mean": …, "std": …}``; ``std`` is nan for a column of one episode
         """
         out = {}
         for key in self.keys():
             values = np.array([e.values[key] for e in self.episodes if key in e.values], dtype=np.float64)
-            out[key] = {"mean": float(values.mean()), "std": float(values.std())}
+            out[key] = {"mean": float(values.mean()), "std": sample_std(values)}
         return out
 
 
@@ -214,13 +216,13 @@ def _format(key: str, mean: float, std: float) -> str:
 
     :param key: the column
     :param mean: the mean
-    :param std: the standard deviation
+    :param std: the standard deviation (nan, written ``nan`` as on the benchmark pages: one episode)
     :return: the cell
     """
     if key == "decision_time":
         return f"{mean * 1e3:.3g} ± {std * 1e3:.2g}"
     if key in PERCENT_METRICS:
-        return f"{mean * 100:.1f}% ± {std * 100:.1f}%"
+        return f"{mean * 100:.1f}% ± " + (f"{std * 100:.1f}%" if np.isfinite(std) else "nan")
     return f"{mean:.4g} ± {std:.3g}"
 
 
@@ -261,7 +263,8 @@ def markdown_table(
     columns = _columns(results)
     lines = [
         f"{env_id}: {len(seeds)} episodes per policy (env seeds {seeds[0]}–{seeds[-1]}), "
-        f"{'deterministic' if deterministic else 'stochastic'} actions, {threads} torch thread(s); mean ± std over episodes.",
+        f"{'deterministic' if deterministic else 'stochastic'} actions, {threads} torch thread(s); "
+        "mean ± sample std (ddof = 1; nan for one episode) over episodes.",
         "",
         "| policy | " + " | ".join(_header(k) for k in columns) + " |",
         "|---|" + "---|" * len(columns),

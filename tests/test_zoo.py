@@ -273,7 +273,7 @@ def test_evaluate_several_policies_and_refuse_a_wrong_algorithm(runs: Path, tmp_
     for row in document["rows"]:
         returns = [e["return"] for e in row["per_episode"]]
         assert row["summary"]["return"]["mean"] == pytest.approx(np.mean(returns))
-        assert row["summary"]["return"]["std"] == pytest.approx(np.std(returns))
+        assert row["summary"]["return"]["std"] == pytest.approx(np.std(returns, ddof=1))  # the sample std
         assert row["summary"]["length"]["mean"] == 8 and row["summary"]["decision_time"]["mean"] > 0
     with open(out.with_suffix(".csv")) as f:
         rows = list(csv.DictReader(f))
