@@ -5,6 +5,7 @@ with SIGKILL and resumed, the plots, and the paper's specs in ``experiments/``."
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 import signal
@@ -249,6 +250,15 @@ def test_plots_and_rliable_aggregates(local_grid: Path, tmp_path: Path) -> None:
     shutil.rmtree(root / "plots")
     files = {p.name for p in plot_grid(root, reps=200)}
     assert "aggregate.png" in files and "probability_of_improvement.png" not in files
+    # One seed measures no spread: the std is nan (not 0) and there is no interval, in the JSON and the table.
+    (final,) = json.loads((root / "plots" / "aggregate.json").read_text())["final"]
+    assert final["seeds"] == [0] and final["mean"] == final["values"][0]
+    assert math.isnan(final["std"]) and all(math.isnan(bound) for bound in final["ci95"])
+    mean, steps = f"{final['mean']:.4g}", f"{final['team_steps']:,}"
+    assert (
+        f"| ma2dbt_small | CoordinationGame-v0 | {steps} | 1 | {mean} ± nan | – | {mean} |"
+        in (root / "plots" / "aggregate.md").read_text()
+    )
 
 
 def test_plotting_an_empty_folder_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:

@@ -9,9 +9,11 @@ Written into ``DIR/<name>/plots/``:
   algorithm, with 95% stratified-bootstrap intervals (rliable, Agarwal et al. 2021);
 * ``probability_of_improvement.png`` — P(X > Y) for each pair of algorithms over the envs both ran, with
   95% intervals (skipped for one algorithm);
-* ``aggregate.md`` and ``aggregate.json`` — the same numbers as tables, the final score per env (mean ± std
-  over seeds and a 95% interval) and a verdict per pair: X better when the interval of P(X > Y) lies above
-  0.5, Y better when below, "can't tell" when it holds 0.5.
+* ``aggregate.md`` and ``aggregate.json`` — the same numbers as tables, the final score per env (mean ± the
+  sample std over seeds, :func:`~sb3_ma2dbt.common.evaluation.sample_std`, and a 95% interval; with one seed
+  the std is nan and there is no interval: ``nan`` and ``–`` in the Markdown, ``NaN`` in the JSON) and a
+  verdict per pair: X better when the interval of P(X > Y) lies above 0.5, Y better when below, "can't tell"
+  when it holds 0.5.
 
 The score is the spec's ``metric`` (``--metric``; default ``return``), each run's mean over its evaluation
 episodes. Scores are normalised per env to ``[0, 1]`` with the env's ``score_range`` in the spec, else with the
@@ -35,6 +37,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import yaml
 
+from sb3_ma2dbt.common.evaluation import sample_std
 from sb3_ma2dbt.common.extras import missing_extra
 from sb3_ma2dbt.experiments.runner import CURVE_JSON, finished_results
 from sb3_ma2dbt.experiments.spec import SpecError
@@ -286,6 +289,15 @@ def plot_grid(root: str | Path, metric: str | None = None, reps: int = _REPS) ->
 
 
 def _final_rows(results: list[dict[str, Any]], algos: list[str], env_names: list[str], metric: str, reps: int) -> list[dict]:
+    """The final score of every (algorithm, env) cell over its seeds: mean, sample std and a 95% bootstrap interval.
+
+    :param results: the finished runs' ``result.json`` documents
+    :param algos: the algorithms, in table order
+    :param env_names: the envs, in table order
+    :param metric: the score column
+    :param reps: bootstrap replications
+    :return: one row per cell that ran; ``std`` and ``ci95`` are nan for a single seed (no spread measured)
+    """
     rows = []
     for algo in algos:
         for env in env_names:
@@ -293,7 +305,7 @@ def _final_rows(results: list[dict[str, Any]], algos: list[str], env_names: list
             if not runs:
                 continue
             values = np.array([_score(r["summary"], metric, env) for r in runs])
-            low = high = float(values.mean())
+            low = high = float("nan")  # one seed: no spread, no interval
             if len(values) > 1:
                 _, interval = _estimates({algo: values[:, None]}, lambda s: np.array([s.mean()]), reps)
                 low, high = float(interval[algo][0][0]), float(interval[algo][1][0])
@@ -304,7 +316,7 @@ def _final_rows(results: list[dict[str, Any]], algos: list[str], env_names: list
                     "seeds": [r["seed"] for r in runs],
                     "values": values.tolist(),
                     "mean": float(values.mean()),
-                    "std": float(values.std(ddof=1)) if len(values) > 1 else 0.0,
+                    "std": sample_std(values),
                     "ci95": [low, high],
                     "team_steps": runs[0]["budget"]["trained_team_steps"],
                 }
@@ -329,14 +341,15 @@ def _write_tables(
     lines = [
         f"# {root.name}: final {metric}",
         "",
-        f"Each run's score is its mean {metric} over its evaluation episodes; a cell is the mean ± std over seeds, "
-        f"[a 95% stratified-bootstrap interval of the mean] ({reps} replications), and the per-seed scores.",
+        f"Each run's score is its mean {metric} over its evaluation episodes; a cell is the mean ± the sample std "
+        f"(ddof = 1) over seeds, [a 95% stratified-bootstrap interval of the mean] ({reps} replications), and the "
+        "per-seed scores; one seed has no spread: std nan, no interval (–).",
         "",
         "| algo | env | team-steps | seeds | mean ± std | 95% interval | per seed |",
         "|---|---|---|---|---|---|---|",
     ]
     for row in finals:
-        interval = f"[{_fmt(row['ci95'][0])}, {_fmt(row['ci95'][1])}]"
+        interval = f"[{_fmt(row['ci95'][0])}, {_fmt(row['ci95'][1])}]" if len(row["seeds"]) > 1 else "–"
         per_seed = ", ".join(_fmt(v) for v in row["values"])
         lines.append(
             f"| {row['algo']} | {row['env']} | {row['team_steps']:,} | {len(row['seeds'])} | {_fmt(row['mean'])} ± "
