@@ -202,7 +202,8 @@ def main(argv: list[str] | None = None) -> None:
         f"{'met' if speedup >= 4 else 'missed'}) and {uncached[0] / fast[0]:.0f}× faster than torch re-decoding. "
         f"The torch path with the cache takes {cached[0] * 1e3:.2f} ms, only {uncached[0] / cached[0]:.1f}× faster "
         "than torch re-decoding: in eager PyTorch the per-op overhead, not the prefix arithmetic the cache saves, "
-        "dominates. The paper reports 87 ms per decision for MA2DBT."
+        'dominates. The paper reports 0.087 s per decision for MA2DBT (its Table 1, "singular decision"; another '
+        "implementation and machine)."
     )
     delight = {batch: together[0] * 1e3 for name, batch, together, _ in batched if name == actors[0][0]}
     batch_verdict = (
@@ -245,9 +246,8 @@ bit-identical; it skips `sample`'s few checks, so the speed-up is if anything un
 
 {batch_verdict}
 
-Earlier run, for reference (not comparable as a ratio: another day, load 6.4–7.2 on the same 2-CPU machine type,
-2026-12-13): the kernel before batching, which decided one team at a time with matrix–vector products, took 1.64 ms
-at batch 1 and 22.53 ms at batch 16 (DeLighT, split, same command).
+The kernel before batching, which decided one team at a time with matrix–vector products, and what it took when it
+was measured: `docs/performance.md`, "The compiled decision".
 
 ## How it grows with the team
 
