@@ -6,7 +6,8 @@ cover the release point until a scripted bomber can fly in and release; blue's f
 shoot any UAV a radar tracks. Sources: Gao et al., "A Sequential Decision Algorithm of
 Reinforcement Learning for Composite Action Space" (IEEE Access), section II, eqs. 1-10 and
 Table 1; the first author's thesis, chapter 3 (action lists, observation, reward eq. 3-13)
-and Table 6-2 (metrics); ``docs/escort_env.md`` (defaults and fixes).
+and Table 6-2 (metrics); ``docs/escort_env.md`` (defaults and fixes: the "spec" below, as in
+:mod:`envs.escort.config`).
 
 =====================  ==========================================================
 Import                 ``from envs.escort import parallel_env``

@@ -39,11 +39,12 @@ Block types (``TransformerConfig.block``):
   * Block-wise scaling over the B blocks of a stack (paper Sec. 3.3): block b has DExTra depth
     ``floor(linspace(N_min, N_max, B))[b]`` and width multiplier ``linspace(w_m, w_m + N_max/N_min − 1, B)[b]``; a
     stack of one block uses (N_min, w_m). The encoder and the decoder each use this schedule.
-  * Decoder blocks (our choice where the spec leaves it open): DExTra feeds only the causal self-attention; a
-    cross-attention between self-attention and FFN is single-head at width d_o too, with queries projected from the
-    normalised residual stream (d_m) and keys/values from the encoder output (d_m), output projected back to d_m.
-  * Pre-norm (LayerNorm before DExTra, cross-attention and FFN): the spec notes that the authors' LM code forces it
-    ("training is not stable without this") and that it is the safer choice for RL.
+  * Decoder blocks (our choice where the MA2DBT paper, section III.B, names only the modules: DeLighT, masked
+    self-attention, attention, FFN): DExTra feeds only the causal self-attention; a cross-attention between
+    self-attention and FFN is single-head at width d_o too, with queries projected from the normalised residual
+    stream (d_m) and keys/values from the encoder output (d_m), output projected back to d_m.
+  * Pre-norm (LayerNorm before DExTra, cross-attention and FFN): the authors' language-model code forces it
+    (sacmehta/delight: "training is not stable without this"), and it is the safer choice for RL.
 
 Incremental decoding. At the sizes of a rollout (batch 1–16, one token, width 64) eager PyTorch is dominated by the
 per-op overhead, so every linear map not separated from the next by a nonlinearity is folded into one matrix, once
