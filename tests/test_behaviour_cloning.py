@@ -1,7 +1,8 @@
 """Behaviour cloning of the escort env's scripted policy (MA2DBT's optional warm start, issue 14 item 8).
 
 The demonstrations are checked by replaying their actions in a fresh env (same observations, rewards summed by
-hand into the returns); the cloning by the share of teacher tokens the cloned policy picks deterministically.
+hand into the returns); the cloning by the share of teacher tokens the cloned policy picks deterministically;
+DAgger's labels by asking a fresh teacher about the recorded states, episode by episode.
 """
 
 import gymnasium as gym
@@ -11,8 +12,16 @@ import pytest
 import envs  # noqa: F401  (registers the ids)
 from envs.escort import EscortVecEnv
 from sb3_ma2dbt import MA2DBT
-from sb3_ma2dbt.common.evaluation import ScriptedActor
-from sb3_ma2dbt.ma2dbt.behaviour_cloning import allowed, behaviour_clone, collect_demonstrations, discounted_returns
+from sb3_ma2dbt.common.evaluation import RandomActor, ScriptedActor
+from sb3_ma2dbt.ma2dbt.behaviour_cloning import (
+    Demonstrations,
+    allowed,
+    behaviour_clone,
+    collect_corrections,
+    collect_demonstrations,
+    dagger,
+    discounted_returns,
+)
 
 KWARGS = {"level": "recon", "max_cycles": 40}
 
@@ -96,3 +105,85 @@ def test_decisions_outside_the_masks_can_be_dropped(demos):
     assert width == masks.shape[1] // (demos.actions.shape[1] // 3)
     kept_again, none = demos.within_masks(nvec)
     assert none == 0 and len(kept_again.actions) == len(demos.actions)
+
+
+def _teacher_labels(observations: np.ndarray, lengths: list[int], seeds: list[int]) -> np.ndarray:
+    """A fresh scripted policy shown each recorded episode's observations in order: what it would do in each."""
+    env = gym.make("EscortEnv-v0", **KWARGS)
+    teacher, labels, start = ScriptedActor(), [], 0
+    for seed, length in zip(seeds, lengths):
+        env.reset(seed=seed)
+        teacher.reset(env)
+        for t in range(length):
+            # the scripted policy reads only the observation (and which agents live, which every row shows)
+            labels.append(teacher(observations[start + t], env))
+        start += length
+    env.close()
+    return np.stack(labels)
+
+
+def test_corrections_label_the_learners_states_with_the_teachers_actions(demos):
+    env = gym.make("EscortEnv-v0", **KWARGS)
+    seeds = [5, 6]
+    corrections = collect_corrections(env, RandomActor(seed=3), ScriptedActor(), seeds, gamma=0.9)
+    env.close()
+    lengths = [int(m["length"]) for m in corrections.episode_metrics]
+    assert len(corrections.observations) == len(corrections.actions) == len(corrections.returns) == sum(lengths)
+    # the random learner drove: the states are not the teacher's own episode's ...
+    assert not np.array_equal(corrections.observations[:40], demos.observations[:40])
+    # ... and the labels are what a fresh teacher does when shown those states in order
+    np.testing.assert_array_equal(corrections.actions, _teacher_labels(corrections.observations, lengths, seeds))
+
+
+def test_corrections_with_the_teacher_always_playing_are_its_demonstrations(demos):
+    env = gym.make("EscortEnv-v0", **KWARGS)
+    same = collect_corrections(env, RandomActor(seed=3), ScriptedActor(), [5, 6], gamma=0.9, beta=1.0)
+    env.close()
+    np.testing.assert_array_equal(same.observations, demos.observations)
+    np.testing.assert_array_equal(same.actions, demos.actions)
+    np.testing.assert_allclose(same.returns, demos.returns)
+    with pytest.raises(ValueError, match="beta"):
+        collect_corrections(env, RandomActor(), ScriptedActor(), [5], gamma=0.9, beta=1.5)
+
+
+def test_concat_keeps_every_row_in_order(demos):
+    both = Demonstrations.concat([demos, demos])
+    n = len(demos.actions)
+    assert len(both.actions) == 2 * n and len(both.episode_metrics) == 2 * len(demos.episode_metrics)
+    np.testing.assert_array_equal(both.observations[n:], demos.observations)
+    np.testing.assert_array_equal(both.action_masks[:n], demos.action_masks)
+    unmasked = Demonstrations(demos.observations, demos.actions, None, demos.returns, [])
+    with pytest.raises(ValueError, match="masks"):
+        Demonstrations.concat([demos, unmasked])
+
+
+def test_dagger_aggregates_each_rounds_labels_and_fits_them(demos):
+    venv = EscortVecEnv(2, seed=0, **KWARGS)
+    model = MA2DBT("MlpPolicy", venv, seed=0, policy_kwargs={"value_norm": True, "d_model": 32})
+    behaviour_clone(model, demos, epochs=20, batch_size=64, learning_rate=3e-3)
+    clone = MA2DBT("MlpPolicy", venv, seed=0, policy_kwargs={"value_norm": True, "d_model": 32})
+    clone.policy.load_state_dict(model.policy.state_dict())
+    env = gym.make("EscortEnv-v0", **KWARGS)
+    rounds = [[7], [8]]
+    logged = []
+    aggregate, history = dagger(
+        model, env, ScriptedActor(), demos, rounds, epochs=30, batch_size=64, learning_rate=3e-3, log=logged.append
+    )
+    env.close()
+    assert logged == history and [h["round"] for h in history] == [1, 2]
+    added = sum(h["team_steps"] for h in history)
+    assert len(aggregate.actions) == len(demos.actions) + added == history[-1]["aggregate"]
+    assert all(h["episodes"] == 1 and 0 <= h["played_success"] <= 1 for h in history)
+    # the rows added are the teacher's labels of the clone's own states, and the clone has fitted them
+    corrections = Demonstrations(
+        aggregate.observations[len(demos.actions) :],
+        aggregate.actions[len(demos.actions) :],
+        aggregate.action_masks[len(demos.actions) :],
+        aggregate.returns[len(demos.actions) :],
+        [],
+    )
+    before, after = _accuracy(clone, corrections), _accuracy(model, corrections)
+    # measured: 0.82 before the rounds, 0.90 after (and 0.88 on the teacher's own states)
+    assert after > 0.85 and after > before + 0.05, (before, after)
+    assert _accuracy(model, aggregate) > 0.85
+    venv.close()

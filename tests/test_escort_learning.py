@@ -139,3 +139,23 @@ def test_a_warm_started_run_clones_the_scripted_policy_first(tmp_path):
     bench.main([*argv, "--render-only"])
     page = out.read_text()
     assert "warm start (beyond the paper)" in page and "this verdict does not decide it" in page
+
+
+def test_a_dagger_warm_start_adds_rounds_on_further_training_seeds(tmp_path):
+    runs, out = tmp_path / "runs", tmp_path / "page.md"
+    argv = ["--budget", "64", "--eval-every", "64", "--eval-episodes", "1", "--n-envs", "2", "--max-cycles", "30"]
+    argv += ["--seeds", "0", "--workers", "1", "--runs", str(runs), "--out", str(out)]
+    argv += ["--warm-start", "2", "--warm-start-epochs", "2", "--dagger-rounds", "2", "--dagger-episodes", "1"]
+    argv += ["--hyperparams", "n_steps:32", "batch_size:32", "policy_kwargs:dict(d_model=16)"]
+    bench.main(argv)
+    record = json.loads((runs / "recon" / "seed_0.json").read_text())
+    assert record["warm_start"] == {"episodes": 2, "epochs": 2, "dagger_rounds": 2, "dagger_episodes": 1}
+    result = record["warm_start_result"]
+    rounds = result["dagger"]
+    assert [r["round"] for r in rounds] == [1, 2] and all(r["episodes"] == 1 for r in rounds)
+    # each round's clone episode is a full 30-step recon episode (recon ends early only on success), appended
+    assert rounds[0]["aggregate"] == result["team_steps"] + rounds[0]["team_steps"]
+    assert rounds[1]["aggregate"] == rounds[0]["aggregate"] + rounds[1]["team_steps"]
+    assert result["accuracy"] == rounds[-1]["accuracy"] and "accuracy_before_dagger" in result
+    page = out.read_text()
+    assert "2 DAgger rounds of 1 episodes" in page and "this verdict does not decide it" in page

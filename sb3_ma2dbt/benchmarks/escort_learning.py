@@ -257,13 +257,24 @@ def same_settings(record: dict[str, Any], task: dict[str, Any]) -> bool:
 
 
 def clone_scripted(
-    model: Any, level: str, seed: int, n_envs: int, env_kwargs: dict[str, Any], episodes: int, epochs: int = 10
+    model: Any,
+    level: str,
+    seed: int,
+    n_envs: int,
+    env_kwargs: dict[str, Any],
+    episodes: int,
+    epochs: int = 10,
+    dagger_rounds: int = 0,
+    dagger_episodes: int = 0,
 ) -> dict[str, Any]:
     """Warm-start a run: behaviour cloning of the scripted policy on training-side seeds (issue 14, item 8).
 
     The scripted policy plays ``episodes`` episodes on seeds ``seed · 1000 + n_envs + j``: beside the run's env
     seeds (``seed · 1000 + i``, ``i < n_envs``), never an evaluation seed. The policy then clones them
-    (:func:`sb3_ma2dbt.ma2dbt.behaviour_cloning.behaviour_clone`, at the run's batch size).
+    (:func:`sb3_ma2dbt.ma2dbt.behaviour_cloning.behaviour_clone`, at the run's batch size). With
+    ``dagger_rounds``, the clone then plays ``dagger_episodes`` episodes per round on the next training-side
+    seeds, the scripted policy labels every state it visits, and the clone is refit on all labels so far
+    (:func:`sb3_ma2dbt.ma2dbt.behaviour_cloning.dagger`, ``epochs`` per round, the clone sampling).
 
     :param model: the fresh model
     :param level: the escort level
@@ -271,22 +282,42 @@ def clone_scripted(
     :param n_envs: the run's training envs
     :param env_kwargs: the env's further arguments
     :param episodes: demonstration episodes
-    :param epochs: cloning epochs
+    :param epochs: cloning epochs (of the first fit and of each DAgger round)
+    :param dagger_rounds: DAgger rounds after the first fit (0: plain cloning)
+    :param dagger_episodes: the clone's episodes per DAgger round
     :return: the demonstrations' size (after dropping the scripted decisions outside the masks, counted) and
-        teacher success, and the last epoch's nll and accuracy
+        teacher success, the last epoch's nll and accuracy, and (with DAgger) each round's record
     """
     import gymnasium as gym
 
     import envs  # noqa: F401  (registers the ids)
     from sb3_ma2dbt.common.evaluation import ScriptedActor
-    from sb3_ma2dbt.ma2dbt.behaviour_cloning import behaviour_clone, collect_demonstrations
+    from sb3_ma2dbt.ma2dbt.behaviour_cloning import behaviour_clone, collect_demonstrations, dagger
 
-    seeds = [seed * 1000 + n_envs + j for j in range(episodes)]
-    assert seeds[-1] < (seed + 1) * 1000 and seeds[-1] < EVAL_SEED, "demonstration seeds must stay training seeds"
+    first = seed * 1000 + n_envs
+    seeds = [first + j for j in range(episodes)]
+    rounds = [[first + episodes + r * dagger_episodes + j for j in range(dagger_episodes)] for r in range(dagger_rounds)]
+    last = rounds[-1][-1] if rounds and rounds[-1] else seeds[-1]
+    assert last < (seed + 1) * 1000 and last < EVAL_SEED, "demonstration seeds must stay training seeds"
     env = gym.make("EscortEnv-v0", level=level, **env_kwargs)
     demos, dropped = collect_demonstrations(env, ScriptedActor(), seeds, model.gamma).within_masks(model.policy.nvec_agent)
-    env.close()
     history = behaviour_clone(model, demos, epochs=epochs, batch_size=model.batch_size, seed=seed)
+    extra: dict[str, Any] = {}
+    if dagger_rounds:
+        _, rounds_done = dagger(
+            model,
+            env,
+            ScriptedActor(),
+            demos,
+            rounds,
+            epochs=epochs,
+            batch_size=model.batch_size,
+            seed=seed,
+            log=lambda r: print(f"[{level} seed {seed}] DAgger {r}", flush=True),
+        )
+        extra = {"dagger": rounds_done, "accuracy_before_dagger": history[-1]["accuracy"]}
+        history = [{"nll": rounds_done[-1]["nll"], "accuracy": rounds_done[-1]["accuracy"]}]
+    env.close()
     return {
         "episodes": episodes,
         "epochs": epochs,
@@ -295,6 +326,7 @@ def clone_scripted(
         "teacher_success": float(np.mean([m.get("success", 0.0) for m in demos.episode_metrics])),
         "nll": history[-1]["nll"],
         "accuracy": history[-1]["accuracy"],
+        **extra,
     }
 
 
@@ -414,11 +446,24 @@ def _warm_start_text(runs: list[dict[str, Any]]) -> str:
         return ""
     first = next(r for r in results if r)
     accuracy = ", ".join(f"{r.get('accuracy', float('nan')):.2f}" for r in results)
+    dagger = ""
+    if first.get("dagger"):
+        rounds = first["dagger"]
+        played = "; ".join(
+            f"seed {run['seed']}: " + ", ".join(f"{d.get('played_completion', float('nan')):.2f}" for d in r.get("dagger", []))
+            for run, r in zip(runs, results)
+        )
+        dagger = (
+            f", then {len(rounds)} DAgger rounds of {rounds[0]['episodes']} episodes played by the clone on further "
+            f"training-side seeds, every state labelled by the scripted policy ({rounds[-1]['aggregate']:,} labels in "
+            f"all for seed {runs[0]['seed']}), each round refit for {first['epochs']} epochs on all labels so far "
+            f"(the clone's completion in its DAgger episodes, round by round: {played})"
+        )
     return (
         f"; **warm start (beyond the paper)**: behaviour cloning of {first['episodes']} scripted episodes "
         f"({first['team_steps']:,} team-steps for seed {runs[0]['seed']}, training-side seeds, teacher success "
-        f"{first['teacher_success']:.2f}), {first['epochs']} epochs, token accuracy after cloning per seed {accuracy}; "
-        "team-step 0 of the curves is the cloned policy, and the budget counts PPO's team-steps only"
+        f"{first['teacher_success']:.2f}), {first['epochs']} epochs{dagger}, token accuracy after cloning per seed "
+        f"{accuracy}; team-step 0 of the curves is the cloned policy, and the budget counts PPO's team-steps only"
     )
 
 
@@ -567,6 +612,13 @@ def _parser() -> argparse.ArgumentParser:
         help="beyond the paper: first clone this many scripted episodes (training-side seeds); 0: none",
     )
     parser.add_argument("--warm-start-epochs", type=int, default=10, help="behaviour-cloning epochs")
+    parser.add_argument(
+        "--dagger-rounds",
+        type=int,
+        default=0,
+        help="after cloning, DAgger rounds (the clone plays, the scripted policy labels)",
+    )
+    parser.add_argument("--dagger-episodes", type=int, default=16, help="the clone's episodes per DAgger round")
     parser.add_argument("--note", default="", help="a paragraph about the runs, printed on the page")
     return parser
 
@@ -602,6 +654,8 @@ def main(argv: list[str] | None = None) -> None:
             }
             if args.warm_start:
                 task["warm_start"] = {"episodes": args.warm_start, "epochs": args.warm_start_epochs}
+                if args.dagger_rounds:
+                    task["warm_start"].update(dagger_rounds=args.dagger_rounds, dagger_episodes=args.dagger_episodes)
             if path.exists():
                 done = json.loads(path.read_text())
                 same = same_settings(done, task)

@@ -7,11 +7,16 @@ step. :func:`behaviour_clone` then maximises the teacher-forced log-likelihood o
 token in the decoder's order (the same pass PPO's ratio uses), and regresses the value head on the returns, so
 that PPO's first advantages after the warm start come from a value that fits the cloned policy rather than a
 random one.
+
+A clone trained only on its teacher's states drifts, once it errs, into states the teacher never showed it,
+and its errors compound over a long episode. :func:`dagger` (dataset aggregation, Ross, Gordon and Bagnell,
+AISTATS 2011) corrects this: the clone plays, the teacher labels every state the clone visits with what it
+would do there (:func:`collect_corrections`), and the clone is refit on all labels gathered so far.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -19,7 +24,7 @@ import gymnasium as gym
 import numpy as np
 import torch as th
 
-from sb3_ma2dbt.common.evaluation import env_action_masks, evaluate_actor
+from sb3_ma2dbt.common.evaluation import Actor, ModelActor, env_action_masks, evaluate_actor
 
 
 @dataclass
@@ -38,6 +43,24 @@ class Demonstrations:
     action_masks: np.ndarray | None
     returns: np.ndarray
     episode_metrics: list[dict[str, float]]
+
+    @staticmethod
+    def concat(parts: Sequence[Demonstrations]) -> Demonstrations:
+        """All decisions of several sets, in order.
+
+        :param parts: sets of the same env (all with masks, or all without)
+        :return: one set
+        """
+        masks = [p.action_masks for p in parts]
+        if any(m is None for m in masks) and not all(m is None for m in masks):
+            raise ValueError("cannot join demonstrations with and without action masks")
+        return Demonstrations(
+            observations=np.concatenate([p.observations for p in parts]),
+            actions=np.concatenate([p.actions for p in parts]),
+            action_masks=None if masks[0] is None else np.concatenate(masks),  # type: ignore[arg-type]
+            returns=np.concatenate([p.returns for p in parts]),
+            episode_metrics=[m for p in parts for m in p.episode_metrics],
+        )
 
     def within_masks(self, nvec_agent: np.ndarray) -> tuple[Demonstrations, int]:
         """The decisions whose every sub-action is allowed by its masks (a teacher may ignore them).
@@ -58,11 +81,15 @@ class Demonstrations:
 
 
 class _Recorder(gym.Wrapper):
-    """Keeps every reward, and the observation, masks and action of every step (a teacher's episodes)."""
+    """Keeps every reward, and the observation, masks and action of every step (a teacher's episodes).
 
-    def __init__(self, env: gym.Env, actor: Any) -> None:
+    With ``label``, the stored action of a step is ``label()`` (the teacher's choice in that state) rather than
+    the action played.
+    """
+
+    def __init__(self, env: gym.Env, label: Callable[[], np.ndarray] | None = None) -> None:
         super().__init__(env)
-        self.actor = actor
+        self.label = label
         self.rows: list[tuple[np.ndarray, np.ndarray, np.ndarray | None]] = []
         self.episodes: list[list[float]] = []
         self._obs: np.ndarray | None = None
@@ -76,7 +103,8 @@ class _Recorder(gym.Wrapper):
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         masks = env_action_masks(self.env)
         assert self._obs is not None
-        self.rows.append((self._obs, np.asarray(action, dtype=np.int64).copy(), None if masks is None else masks.copy()))
+        stored = action if self.label is None else self.label()
+        self.rows.append((self._obs, np.asarray(stored, dtype=np.int64).copy(), None if masks is None else masks.copy()))
         obs, reward, terminated, truncated, info = self.env.step(action)
         self.episodes[-1].append(float(reward))
         self._obs = np.array(obs, copy=True)
@@ -109,7 +137,18 @@ def collect_demonstrations(env: gym.Env, actor: Any, seeds: Sequence[int], gamma
     :param gamma: the discount of the returns (the model's γ)
     :return: the decisions, their returns and each episode's metrics
     """
-    recorder = _Recorder(env, actor)
+    return _record(_Recorder(env), actor, seeds, gamma)
+
+
+def _record(recorder: _Recorder, actor: Any, seeds: Sequence[int], gamma: float) -> Demonstrations:
+    """Play one episode per seed through the recorder and gather its rows.
+
+    :param recorder: the recording wrapper of the team view
+    :param actor: who plays
+    :param seeds: env seeds, one episode each
+    :param gamma: the discount of the returns
+    :return: the recorded decisions
+    """
     results = evaluate_actor(actor, recorder, seeds)
     episodes = recorder.episodes[1:]  # the first reset is evaluate_actor's warm-up, which plays no step
     rows = recorder.rows
@@ -213,3 +252,145 @@ def behaviour_clone(
         history.append({key: value / len(obs) for key, value in sums.items()})
     policy.set_training_mode(False)
     return history
+
+
+class _Corrector(Actor):
+    """Plays the learner and asks the teacher, at every step, what it would do (DAgger's data collection).
+
+    Both see every observation of the episode in order, so a teacher with memory (the escort's scripted policy
+    keeps its phase and roles) follows the episode the learner plays. With probability ``beta`` a step plays the
+    teacher's action instead of the learner's.
+
+    :param learner: the policy being cloned
+    :param teacher: the teacher
+    :param beta: the probability of playing the teacher's action at a step
+    :param seed: the seed of those choices
+    """
+
+    def __init__(self, learner: Actor, teacher: Actor, beta: float, seed: int) -> None:
+        self.learner = learner
+        self.teacher = teacher
+        self.beta = beta
+        self.rng = np.random.default_rng(seed)
+        self.label = np.zeros(0, dtype=np.int64)
+        self.teacher_steps = 0
+        self.steps = 0
+
+    def reset(self, env: gym.Env) -> None:
+        """Start an episode for both.
+
+        :param env: the team view
+        """
+        self.learner.reset(env)
+        self.teacher.reset(env)
+
+    def warm_up(self, obs: np.ndarray, env: gym.Env) -> None:
+        """One call of each before the first episode (nothing is counted).
+
+        :param obs: a team observation
+        :param env: the team view
+        """
+        self.learner(obs, env)
+        self.teacher(obs, env)
+
+    def __call__(self, obs: np.ndarray, env: gym.Env) -> np.ndarray:
+        """The action played; the teacher's choice is kept as ``label``.
+
+        :param obs: the team observation
+        :param env: the team view
+        :return: the flat joint action played
+        """
+        self.label = np.asarray(self.teacher(obs, env), dtype=np.int64)
+        played = np.asarray(self.learner(obs, env), dtype=np.int64)
+        self.steps += 1
+        if self.beta > 0 and self.rng.random() < self.beta:
+            self.teacher_steps += 1
+            return self.label
+        return played
+
+
+def collect_corrections(
+    env: gym.Env, learner: Actor, teacher: Actor, seeds: Sequence[int], gamma: float, beta: float = 0.0, seed: int = 0
+) -> Demonstrations:
+    """Let the learner play one episode per seed and record the teacher's action in every state it visits.
+
+    The stored ``actions`` are the teacher's; the ``returns`` are those of the episodes as played (mostly the
+    learner's), which is what the learner's value head should predict.
+
+    :param env: the team view
+    :param learner: the policy being cloned (e.g. :class:`~sb3_ma2dbt.common.evaluation.ModelActor`)
+    :param teacher: the teacher
+    :param seeds: env seeds, one episode each (training seeds)
+    :param gamma: the discount of the returns
+    :param beta: the probability of playing the teacher's action at a step (0: the learner plays every step)
+    :param seed: the seed of those choices
+    :return: the learner's states, labelled by the teacher
+    """
+    if not 0.0 <= beta <= 1.0:
+        raise ValueError(f"beta must be a probability in [0, 1], got {beta}")
+    actor = _Corrector(learner, teacher, beta, seed)
+    return _record(_Recorder(env, label=lambda: actor.label), actor, seeds, gamma)
+
+
+def dagger(
+    model: Any,
+    env: gym.Env,
+    teacher: Actor,
+    demos: Demonstrations,
+    rounds: Sequence[Sequence[int]],
+    epochs: int = 5,
+    beta: float = 0.0,
+    deterministic: bool = False,
+    batch_size: int = 256,
+    learning_rate: float = 1e-3,
+    seed: int = 0,
+    log: Callable[[dict[str, Any]], None] | None = None,
+) -> tuple[Demonstrations, list[dict[str, Any]]]:
+    """Dataset aggregation: rounds of the clone playing, the teacher labelling, and refitting on every label.
+
+    Round ``r`` (from 1) plays one episode per seed of ``rounds[r - 1]`` with the current clone (the teacher's
+    action is played instead with probability ``beta ** r`` per step), keeps the teacher's labels that its
+    masks allow, appends them to the demonstrations and clones again (:func:`behaviour_clone`) on all of them.
+
+    :param model: the model, already cloned on ``demos``
+    :param env: the team view the episodes are played on
+    :param teacher: the teacher
+    :param demos: the teacher's own demonstrations
+    :param rounds: the env seeds of each round (training seeds)
+    :param epochs: cloning epochs per round, over the whole aggregate
+    :param beta: the teacher's share of the played steps in round 1, decaying as ``beta ** r``
+    :param deterministic: the clone plays its most likely options instead of sampling
+    :param batch_size: team-steps per cloning minibatch
+    :param learning_rate: the cloning step size
+    :param seed: the seed of minibatch orders and of the teacher/learner choices
+    :param log: called with each round's record as it ends
+    :return: the aggregate and, per round, its size, the labels dropped outside the masks, the played episodes'
+        mean ``success`` / ``completion`` / ``return`` (on training seeds), the round's ``beta``, and the
+        cloning's last ``nll`` and ``accuracy``
+    """
+    history = []
+    for r, seeds in enumerate(rounds, start=1):
+        corrector_beta = beta**r if beta > 0 else 0.0
+        learner = ModelActor(model, deterministic=deterministic)
+        new = collect_corrections(env, learner, teacher, seeds, model.gamma, corrector_beta, seed + r)
+        metrics = new.episode_metrics
+        new, dropped = new.within_masks(np.asarray(model.policy.nvec_agent))
+        demos = Demonstrations.concat([demos, new])
+        fit = behaviour_clone(model, demos, epochs=epochs, batch_size=batch_size, learning_rate=learning_rate, seed=seed + r)
+        record = {
+            "round": r,
+            "episodes": len(seeds),
+            "team_steps": len(new.actions),
+            "aggregate": len(demos.actions),
+            "dropped_outside_masks": dropped,
+            "beta": corrector_beta,
+            "nll": fit[-1]["nll"],
+            "accuracy": fit[-1]["accuracy"],
+        }
+        for key in ("success", "completion", "return"):
+            if metrics and key in metrics[0]:
+                record[f"played_{key}"] = float(np.mean([m[key] for m in metrics]))
+        history.append(record)
+        if log is not None:
+            log(record)
+    return demos, history
