@@ -1,36 +1,23 @@
-"""Bad input as one line: :class:`ZooInputError`, the "did you mean" hint and :func:`report_errors` (the commands'
+"""Bad input as one line: :class:`ZooInputError`, the "did you mean" hint (both defined in
+:mod:`sb3_ma2dbt.common.config_checks`, re-exported here) and :func:`report_errors` (the commands'
 ``"<prog>: error: …"`` and exit status 1; ``SB3_MA2DBT_TRACEBACK=1`` re-raises instead)."""
 
 from __future__ import annotations
 
-import difflib
 import os
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
 import optuna
 
+from sb3_ma2dbt.common.config_checks import ZooInputError, did_you_mean
+
 __all__ = ["INPUT_ERRORS", "TRACEBACK_VARIABLE", "ZooInputError", "did_you_mean", "report_errors"]
 
 #: Environment variable that makes :func:`run_zoo_command` re-raise instead of printing one line.
 TRACEBACK_VARIABLE = "SB3_MA2DBT_TRACEBACK"
-
-
-class ZooInputError(ValueError):
-    """A bad command-line or config input, reported as one line."""
-
-
-def did_you_mean(word: str, choices: Sequence[str]) -> str:
-    """``" (did you mean 'x'?)"`` for the closest choice, or an empty string.
-
-    :param word: the unknown word
-    :param choices: the valid words
-    :return: the hint
-    """
-    close = difflib.get_close_matches(word, list(choices), n=1)
-    return f" (did you mean {close[0]!r}?)" if close else ""
 
 
 def _one_line(error: BaseException) -> str:

@@ -3,7 +3,6 @@ their configs, and the checks of ``--algo`` and ``--env``."""
 
 from __future__ import annotations
 
-import importlib.resources
 from pathlib import Path
 
 import gymnasium as gym
@@ -16,6 +15,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 import envs
 from sb3_ma2dbt import registry
 from sb3_ma2dbt.common.callbacks import TeamEvalCallback
+from sb3_ma2dbt.common.config_checks import CONFIG_DIR
 from sb3_ma2dbt.zoo.errors import ZooInputError
 from sb3_ma2dbt.zoo.errors import did_you_mean as _did_you_mean
 from sb3_ma2dbt.zoo.hyperparams_opt import CONVERTERS, SAMPLERS
@@ -37,23 +37,6 @@ ALGORITHMS: dict[str, str] = {name: entry.target for name, entry in registry.ALG
 
 #: Algorithms of :data:`ALGORITHMS` that failed to import, with the reason (filled by :func:`register`).
 UNAVAILABLE: dict[str, str] = {}
-
-
-def _config_dir() -> Path:
-    """The repository's ``zoo_configs/``, installed as the package ``sb3_ma2dbt.zoo_configs`` (setup.py).
-
-    The folder of the ``sb3_ma2dbt`` that is imported: inside it in a wheel install, beside it in a source tree or
-    an editable install (so a source tree on the path never reads the configs of another, installed, checkout).
-    """
-    package = Path(__file__).resolve().parent.parent  # sb3_ma2dbt/
-    for candidate in (package / "zoo_configs", package.parent / "zoo_configs"):
-        if (candidate / "__init__.py").is_file():
-            return candidate
-    return Path(str(importlib.resources.files("sb3_ma2dbt.zoo_configs")))
-
-
-#: The folder of ``<algo>.yml`` configs, found in a wheel install as in an editable one or a source tree.
-CONFIG_DIR = _config_dir()
 
 
 def _import_algorithm(name: str) -> type[BaseAlgorithm]:
