@@ -21,7 +21,7 @@ Where each setting lives:
 * the hyperparameters of each algorithm on each env and k (env copies, policy, rollout length, minibatch, epochs,
   learning rate, width, baseline, reward scaling) — ``zoo_configs/toy_learning.yml`` (:data:`SETTINGS_FILE`,
   shipped in the wheel with the other zoo configs), read and checked once at import by :func:`load_settings`
-  with the zoo's config checks (so this module needs the ``zoo`` extra);
+  with the zoo's config checks (:mod:`sb3_ma2dbt.common.benchmark_settings`; no ``zoo`` extra needed);
 * the comparison's protocol, the same for every row — the budgets, the "clearly better than random" margins and
   the env kwargs — in :data:`CONFIGS`; the evaluation seeds in :data:`EVAL_SEEDS`; the k's, training seeds and
   any ``--budget`` on the command line;
@@ -46,7 +46,6 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch as th
-import yaml
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecNormalize
 
@@ -54,15 +53,8 @@ from sb3_ma2dbt import MA2DBT, MAT
 from sb3_ma2dbt.common.evaluation import ModelActor, RandomActor, play, sample_std, t_interval
 from sb3_ma2dbt.common.save_util import write_page
 from sb3_ma2dbt.info import markdown
-from sb3_ma2dbt.zoo import (
-    CONFIG_DIR,
-    ZOO_KEYS,
-    ZooInputError,
-    accepted_arguments,
-    check_hyperparameters,
-    check_policy_kwargs,
-)
-from sb3_ma2dbt.zoo.errors import did_you_mean
+from sb3_ma2dbt.common.benchmark_settings import EntryFormat, Section, load_benchmark_settings
+from sb3_ma2dbt.common.config_checks import CONFIG_DIR, ZooInputError
 
 __all__ = [
     "ALGORITHMS",
@@ -91,13 +83,16 @@ ALGORITHMS: dict[str, type[MA2DBT]] = {"ma2dbt": MA2DBT, "mat": MAT}
 SETTINGS_FILE = CONFIG_DIR / "toy_learning.yml"
 #: The key of an entry that holds the replacements at one k.
 PER_K = "per_k"
-#: RL Zoo keys an entry may hold (every other key is an argument of the algorithm, checked as such).
-_ENTRY_ZOO_KEYS = frozenset({"n_envs", "policy", "policy_kwargs", "normalize"})
-#: RL Zoo keys the benchmark does not read, and where that setting lives instead.
-_NOT_IN_ENTRY = {
-    "n_timesteps": "the budgets are CONFIGS' (sb3_ma2dbt/benchmarks/toy_learning.py) or --budget",
-    "env_kwargs": "the env kwargs are CONFIGS' and k is --ks",
-}
+#: What the benchmark reads of an entry: the RL Zoo keys n_envs, policy, policy_kwargs and normalize, and ``per_k``.
+_ENTRY_FORMAT = EntryFormat(
+    reader="the toy benchmark",
+    instead={
+        "n_timesteps": "the budgets are CONFIGS' (sb3_ma2dbt/benchmarks/toy_learning.py) or --budget",
+        "env_kwargs": "the env kwargs are CONFIGS' and k is --ks",
+    },
+    replacements=PER_K,
+    section_kind="algorithm section",
+)
 
 
 @dataclass(frozen=True)
@@ -127,81 +122,20 @@ CONFIGS: dict[str, ToyConfig] = {
 }
 
 
-def _check_entry(algo: str, entry: dict[str, Any], where: str) -> None:
-    """Raise :class:`~sb3_ma2dbt.zoo.ZooInputError` for a key of ``entry`` that the benchmark would not use.
-
-    :param algo: the section (``"ma2dbt"`` or ``"mat"``)
-    :param entry: the entry at one k (``per_k`` already applied)
-    :param where: ``"<file> entry <algo>/<env id>"`` for the message
-    """
-    for key, instead in _NOT_IN_ENTRY.items():
-        if key in entry:
-            raise ZooInputError(f"{where}: key {key!r} is not read by the toy benchmark: {instead}")
-    cls = ALGORITHMS[algo]
-    check_hyperparameters(algo, cls, entry, where)
-    unused = sorted((ZOO_KEYS - _ENTRY_ZOO_KEYS) & set(entry))
-    if unused:
-        raise ZooInputError(
-            f"{where}: key {unused[0]!r} is not read by the toy benchmark (it reads {sorted(_ENTRY_ZOO_KEYS)})"
-        )
-    for key in ("n_envs", "policy"):
-        if key not in entry:
-            raise ZooInputError(f"{where}: no {key!r}")
-    if entry["policy"] not in cls.policy_aliases:
-        raise ZooInputError(f"{where}: unknown policy {entry['policy']!r}; choose one of {list(cls.policy_aliases)}")
-    if not isinstance(entry.get("policy_kwargs", {}), dict):
-        raise ZooInputError(f"{where}: policy_kwargs must be a mapping here, got {entry['policy_kwargs']!r}")
-    check_policy_kwargs(cls, entry, where)
-    normalize = entry.get("normalize", False)
-    if isinstance(normalize, dict):
-        valid = sorted((accepted_arguments(VecNormalize) or set()) - {"venv"})
-        for key in normalize:
-            if key not in valid:
-                raise ZooInputError(f"{where}: unknown normalize key {key!r} for VecNormalize{did_you_mean(key, valid)}")
-    elif not isinstance(normalize, bool):
-        raise ZooInputError(f"{where}: normalize must be true, false or a mapping of VecNormalize's arguments")
-
-
 def load_settings(path: str | Path) -> dict[str, dict[str, dict[str, Any]]]:
     """Read and check the benchmark's hyperparameters (the format: the header of ``zoo_configs/toy_learning.yml``).
 
     Every entry is checked as it will be built at every k it names and at any other k: an unknown key (of the
     algorithm, of its policy or of ``VecNormalize``), an RL Zoo key the benchmark does not read, a missing section
-    or env are errors naming the file, the entry and the key.
+    or env are errors naming the file, the entry and the key
+    (:func:`~sb3_ma2dbt.common.benchmark_settings.load_benchmark_settings`).
 
     :param path: the YAML file
     :return: algorithm → env id → entry (its ``per_k`` a mapping k → replacements)
     :raises ZooInputError: for anything the benchmark would not build as written
     """
-    with open(path) as f:
-        document = yaml.safe_load(f) or {}
-    if not isinstance(document, dict):
-        raise ZooInputError(f"{path}: expected a mapping of algorithm sections, got {type(document).__name__}")
-    for algo in document:
-        if algo not in ALGORITHMS:
-            raise ZooInputError(f"{path}: unknown algorithm section {algo!r}{did_you_mean(str(algo), list(ALGORITHMS))}")
-    for algo in ALGORITHMS:
-        section = document.get(algo)
-        if not isinstance(section, dict):
-            raise ZooInputError(f"{path}: no section {algo!r} (a mapping of env id → entry)")
-        for env_id in section:
-            if env_id not in CONFIGS:
-                raise ZooInputError(f"{path}: {algo}: unknown env {env_id!r}{did_you_mean(str(env_id), list(CONFIGS))}")
-        for env_id in CONFIGS:
-            where = f"{path} entry {algo}/{env_id}"
-            entry = section.get(env_id)
-            if not isinstance(entry, dict):
-                raise ZooInputError(f"{where}: missing (every env of CONFIGS needs an entry)")
-            per_k = entry.get(PER_K, {})
-            if not isinstance(per_k, dict) or not all(isinstance(k, int) and k >= 1 for k in per_k):
-                raise ZooInputError(f"{where}: {PER_K} must map k (an integer ≥ 1) to replacements, got {per_k!r}")
-            base = {key: value for key, value in entry.items() if key != PER_K}
-            _check_entry(algo, base, where)
-            for k, replacements in per_k.items():
-                if not isinstance(replacements, dict) or PER_K in replacements:
-                    raise ZooInputError(f"{where} at k = {k}: expected a mapping of replacements, got {replacements!r}")
-                _check_entry(algo, {**base, **replacements}, f"{where} at k = {k}")
-    return document
+    sections = {algo: Section(cls, tuple(CONFIGS), zoo_name=algo) for algo, cls in ALGORITHMS.items()}
+    return load_benchmark_settings(path, sections, _ENTRY_FORMAT)
 
 
 #: :data:`SETTINGS_FILE`, read and checked once (at import).

@@ -40,6 +40,11 @@ One module per concern (every public name is importable from ``sb3_ma2dbt.zoo`` 
 * :mod:`~sb3_ma2dbt.zoo.runs` — saved runs: :func:`find_model`, :func:`saved_env_kwargs`;
 * :mod:`~sb3_ma2dbt.zoo.errors` and :mod:`~sb3_ma2dbt.zoo.commands` — one-line errors and :func:`run_zoo_command`;
 * :mod:`~sb3_ma2dbt.zoo.hyperparams_opt` — the ``-optimize`` samplers and the ``--trial-id`` converters.
+
+The checks of an entry (:data:`ZOO_KEYS`, :func:`check_hyperparameters`, :func:`check_policy_kwargs`,
+:class:`ZooInputError`, :data:`CONFIG_DIR`) are defined in :mod:`sb3_ma2dbt.common.config_checks`, and
+:func:`load_benchmark_settings` (the benchmarks' and the main job's settings files of ``zoo_configs/``) in
+:mod:`sb3_ma2dbt.common.benchmark_settings`: neither needs the zoo extra, so ``python -m sb3_ma2dbt`` runs without it.
 """
 
 from __future__ import annotations
@@ -103,6 +108,7 @@ from sb3_ma2dbt.zoo.runs import (
 from sb3_ma2dbt.zoo.commands import (
     run_zoo_command,
 )
+from sb3_ma2dbt.common.benchmark_settings import load_benchmark_settings  # needs no zoo extra; here for the zoo's users
 
 __all__ = [
     "ALGORITHMS",
@@ -127,6 +133,7 @@ __all__ = [
     "convert_mappo_params",
     "convert_transformer_params",
     "find_model",
+    "load_benchmark_settings",
     "make_transformer_sampler",
     "parse_kwargs",
     "prepare_rdb_storage",
