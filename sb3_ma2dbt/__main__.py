@@ -25,14 +25,33 @@ from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 
 import envs
 from sb3_ma2dbt import MA2DBT
+from sb3_ma2dbt.common.benchmark_settings import EntryFormat, Section, benchmark_settings, split_entry
 from sb3_ma2dbt.common.evaluation import evaluate_batch, model_batch_act, random_batch_act
 
 ESCORT_ID = "EscortEnv-v0"
 #: First evaluation seed (training seeds are ``seed · 1000 + i``, far below).
 EVAL_SEED = 1_000_000
-#: Settings of the main job (MA2DBT's defaults otherwise); why these: ``docs/performance.md``, "The main job's
-#: settings"; what they learn on the escort levels: ``docs/results/escort_learning.md``.
-MAIN_JOB_SETTINGS: dict[str, Any] = {"n_steps": 128, "learning_rate": 1e-3, "n_epochs": 5, "gamma": 0.995}
+#: What the main job reads of its entry: the RL Zoo keys n_envs (the default of ``--n-envs``), policy and
+#: policy_kwargs, and MA2DBT's arguments.
+_ENTRY_FORMAT = EntryFormat(
+    reader="the main job",
+    zoo_keys=frozenset({"n_envs", "policy", "policy_kwargs"}),
+    instead={"n_timesteps": "the budget is --timesteps", "env_kwargs": "the escort level is --level"},
+)
+#: The section ``main_job`` of ``zoo_configs/benchmarks.yml`` (one entry, ``ma2dbt`` on ``EscortEnv-v0``), read and
+#: checked at import; its settings train on any ``--env``.
+SETTINGS: dict[str, dict[str, dict[str, Any]]] = benchmark_settings(
+    "main_job", {"ma2dbt": Section(MA2DBT, (ESCORT_ID,), zoo_name="ma2dbt")}, _ENTRY_FORMAT
+)
+_ZOO_SETTINGS, _ARGUMENTS = split_entry(SETTINGS["ma2dbt"][ESCORT_ID])
+#: MA2DBT's arguments of the main job (its defaults otherwise), from ``zoo_configs/benchmarks.yml``; why these:
+#: ``docs/performance.md``, "The main job's settings"; what they learn on the escort levels:
+#: ``docs/results/escort_learning.md``.
+MAIN_JOB_SETTINGS: dict[str, Any] = _ARGUMENTS
+#: The policy of the main job's entry.
+MAIN_JOB_POLICY: str = _ZOO_SETTINGS["policy"]
+#: Env copies of the main job's entry: the default of ``--n-envs``.
+MAIN_JOB_N_ENVS: int = _ZOO_SETTINGS["n_envs"]
 #: Columns of the escort table per level: (metric key, header).
 ESCORT_COLUMNS = {
     "recon": [("located_radars", "located radars"), ("success", "success"), ("return", "return")],
@@ -78,7 +97,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--env", default=ESCORT_ID, help="registered env id")
     parser.add_argument("--level", default="recon", choices=list(ESCORT_COLUMNS), help="escort level (EscortEnv-v0)")
     parser.add_argument("--timesteps", type=int, default=20_000, help="training budget in team-steps")
-    parser.add_argument("--n-envs", type=int, default=8, help="parallel training envs")
+    parser.add_argument("--n-envs", type=int, default=MAIN_JOB_N_ENVS, help="parallel training envs")
     parser.add_argument("--seed", type=int, default=0, help="training seed")
     parser.add_argument("--eval-episodes", type=int, default=16, help="evaluation episodes (seeds 1,000,000 and up)")
     parser.add_argument("--save", default=None, help="save the trained model to this zip")
@@ -104,7 +123,7 @@ def main(argv: list[str] | None = None) -> None:
         train_env = _escort_venv(args.n_envs, args.seed * 1000, args.level)
     else:
         train_env = make_vec_env(args.env, n_envs=args.n_envs, seed=args.seed * 1000)
-    model = MA2DBT("MlpPolicy", VecMonitor(train_env), seed=args.seed, **MAIN_JOB_SETTINGS)
+    model = MA2DBT(MAIN_JOB_POLICY, VecMonitor(train_env), seed=args.seed, **MAIN_JOB_SETTINGS)
     start = time.perf_counter()
     model.learn(args.timesteps, progress_bar=True)
     elapsed = time.perf_counter() - start

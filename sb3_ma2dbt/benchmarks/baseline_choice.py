@@ -8,7 +8,8 @@ seeds separate from training.
   ``zoo_configs/toy_learning.yml``; split view, k = 1), 20 evaluation episodes on seeds 10000–10019. Writes
   ``docs/results/baseline_choice.md``.
 * ``--env EscortEnv-v0``: the escort mission at ``--level`` with episodes of ``--max-cycles`` steps,
-  :data:`ESCORT_KWARGS` (the paper's actor and critic learning rates and minibatch, 8 env copies),
+  :data:`ESCORT_KWARGS` and :data:`ESCORT_N_ENVS` (the paper's actor and critic learning rates and minibatch, 8 env
+  copies; section ``baseline_choice`` of ``zoo_configs/benchmarks.yml``, read and checked at import),
   ``--eval-episodes`` episodes on seeds 10000, 10001, …; the table adds the env's episode metrics
   (``success``, ``located_fraction``, ``jamming_efficiency``). Writes ``docs/results/baseline_choice_escort.md``.
 """
@@ -24,16 +25,36 @@ import torch as th
 from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_ma2dbt.benchmarks.toy_learning import EVAL_SEEDS, evaluate, make_model, random_returns, settings
+from sb3_ma2dbt.common.benchmark_settings import EntryFormat, Section, benchmark_settings, split_entry
 from sb3_ma2dbt.common.evaluation import Actor, ModelActor, RandomActor, episode_means, play, sample_std
 from sb3_ma2dbt.common.save_util import write_page
 from sb3_ma2dbt.info import markdown
 from sb3_ma2dbt.ma2dbt import MA2DBT
 from sb3_ma2dbt.ma2dbt.baselines import BASELINES
 
+#: What the benchmark reads of its escort entry: the RL Zoo keys n_envs, policy and policy_kwargs, and MA2DBT's
+#: arguments (the baseline is each row's, the level and episode length are the command line's).
+_ENTRY_FORMAT = EntryFormat(
+    reader="the baseline-choice benchmark",
+    zoo_keys=frozenset({"n_envs", "policy", "policy_kwargs"}),
+    instead={
+        "n_timesteps": "the budget is --budget",
+        "env_kwargs": "the escort level and episode length are --level and --max-cycles",
+    },
+)
+#: The section ``baseline_choice`` of ``zoo_configs/benchmarks.yml`` (MA2DBT on the escort env), read and checked at
+#: import. The toy envs' settings are :mod:`sb3_ma2dbt.benchmarks.toy_learning`'s.
+SETTINGS: dict[str, dict[str, dict[str, Any]]] = benchmark_settings(
+    "baseline_choice", {"ma2dbt": Section(MA2DBT, ("EscortEnv-v0",), zoo_name="ma2dbt")}, _ENTRY_FORMAT
+)
+_ESCORT_ZOO, _ESCORT_ARGUMENTS = split_entry(SETTINGS["ma2dbt"]["EscortEnv-v0"])
 #: MA2DBT's settings on the escort env: the paper's actor lr 1e-3, critic lr 1e-4 and minibatches of 256
-#: team-steps (zoo_configs/ma2dbt.yml), 8 env copies instead of 16 (two cores).
-ESCORT_KWARGS: dict[str, Any] = {"n_steps": 64, "batch_size": 256, "learning_rate": 1e-3, "critic_learning_rate": 1e-4}
-ESCORT_N_ENVS = 8
+#: team-steps (zoo_configs/ma2dbt.yml); the baseline is each row's.
+ESCORT_KWARGS: dict[str, Any] = _ESCORT_ARGUMENTS
+#: Env copies on the escort env: 8 instead of the paper's 16 (two cores).
+ESCORT_N_ENVS: int = _ESCORT_ZOO["n_envs"]
+#: The policy on the escort env.
+ESCORT_POLICY: str = _ESCORT_ZOO["policy"]
 #: Episode metrics reported per baseline on the escort env.
 ESCORT_METRICS = ("success", "located_fraction", "jamming_efficiency")
 
@@ -57,7 +78,7 @@ def run_escort(args: argparse.Namespace) -> None:
         for seed in args.seeds:
             start = time.perf_counter()
             venv = make_vec_env("EscortEnv-v0", n_envs=ESCORT_N_ENVS, seed=seed, env_kwargs=env_kwargs)
-            model = MA2DBT("MlpPolicy", venv, baseline=baseline, seed=seed, device="cpu", **ESCORT_KWARGS)
+            model = MA2DBT(ESCORT_POLICY, venv, baseline=baseline, seed=seed, device="cpu", **ESCORT_KWARGS)
             model.learn(args.budget)
             seconds.append(time.perf_counter() - start)
             per_seed.append(scores(ModelActor(model, deterministic=False)))

@@ -10,7 +10,10 @@ transitions), one env, one CPU thread. Each trained model is then evaluated on `
 episodes of the team view reset with the fixed evaluation seeds 10 000, 10 001, … (never used in
 training), stochastic actions (every policy samples as it did in training), torch seeded per episode.
 The table gives the mean over seeds of each run's mean evaluation return, ± the sample standard deviation
-(ddof = 1) over seeds, and a 95 % t interval of the mean. Hyperparameters are fixed below, not tuned on these seeds.
+(ddof = 1) over seeds, and a 95 % t interval of the mean. Hyperparameters are fixed, not tuned on these seeds: the
+section ``baselines`` of ``zoo_configs/benchmarks.yml`` (one section per row, an entry per env), read and checked at
+import into :data:`ROWS`; the settings that scale with the run (IPPO's minibatch in agent-steps, MADDPG's learning
+start) are each row's ``per_run`` here.
 """
 
 from __future__ import annotations
@@ -28,6 +31,8 @@ import torch as th
 
 import envs  # noqa: F401  (registers the env ids)
 from sb3_ma2dbt import registry
+from sb3_ma2dbt.common.benchmark_settings import BENCHMARKS_FILE, EntryFormat, Section, benchmark_settings, split_entry
+from sb3_ma2dbt.common.config_checks import ZooInputError
 from sb3_ma2dbt.common.evaluation import Actor, ModelActor, RandomActor, episode_means, play, t_interval
 from sb3_ma2dbt.common.save_util import write_page
 from sb3_ma2dbt.info import markdown
@@ -35,10 +40,49 @@ from sb3_ma2dbt.info import markdown
 ENV_IDS = ("GoTogether-v0", "FireFighter-v0")
 EVAL_SEED = 10_000
 
-#: The PPO settings shared by MA2DBT, MAT, MAPPO and IPPO (per rollout: 256 team-steps, one minibatch).
-PPO_COMMON: dict[str, Any] = {"n_steps": 256, "n_epochs": 10, "learning_rate": 5e-4, "ent_coef": 0.01, "gamma": 0.99}
-#: Team-steps per minibatch of every row.
-BATCH = 256
+#: Row of the table → its algorithm's registry name (:data:`sb3_ma2dbt.registry.ALGORITHMS`).
+ROW_ALGORITHMS: dict[str, str] = {"MA2DBT": "ma2dbt", "MAT": "ma2dbt", "MAPPO": "mappo", "IPPO": "ippo", "MADDPG": "maddpg"}
+#: What the benchmark reads of an entry: policy, policy_kwargs and the algorithm's arguments (one env per run).
+_ENTRY_FORMAT = EntryFormat(
+    reader="the baselines benchmark",
+    zoo_keys=frozenset({"policy", "policy_kwargs"}),
+    required=("policy",),
+    instead={"n_timesteps": "the budget is --budget", "n_envs": "every row trains on one env"},
+    section_kind="row",
+)
+#: The section ``baselines`` of ``zoo_configs/benchmarks.yml``: row → env id → entry, read and checked at import
+#: (each row's keys against its algorithm's constructor, which the benchmark calls itself: IPPO's ``n_copies`` is
+#: its argument here, not the zoo's ``n_envs``).
+SETTINGS: dict[str, dict[str, dict[str, Any]]] = benchmark_settings(
+    "baselines",
+    {row: Section(registry.algorithm(algo).load(), ENV_IDS) for row, algo in ROW_ALGORITHMS.items()},
+    _ENTRY_FORMAT,
+)
+
+
+def _shared(rows: tuple[str, ...], key: str | None = None) -> Any:
+    """The settings that ``rows`` share on every env (or the one value of ``key`` that they share).
+
+    :param rows: rows of :data:`SETTINGS`
+    :param key: one setting (None: every algorithm argument the rows share, in the first row's order)
+    :return: the value of ``key``, or a dict of the shared arguments
+    :raises ZooInputError: when the rows hold different values of ``key``
+    """
+    entries = [split_entry(SETTINGS[row][env_id])[1] for row in rows for env_id in ENV_IDS]
+    if key is None:
+        return {k: v for k, v in entries[0].items() if all(k in e and e[k] == v for e in entries)}
+    values = {repr(e.get(key)) for e in entries}
+    if len(values) != 1:
+        raise ZooInputError(f"{BENCHMARKS_FILE}: baselines: rows {list(rows)} must share one {key!r}, got {sorted(values)}")
+    return entries[0][key]
+
+
+#: The PPO settings shared by MA2DBT, MAT, MAPPO and IPPO (per rollout: 256 team-steps, one minibatch), as the page
+#: states them: the arguments these rows' entries share.
+PPO_COMMON: dict[str, Any] = _shared(("MA2DBT", "MAT", "MAPPO", "IPPO"))
+#: Team-steps per minibatch of every row: the ``batch_size`` of the entries of MA2DBT, MAT, MAPPO and MADDPG (IPPO's
+#: minibatch is this many team-steps, ``BATCH · n_agents`` agent-steps; MADDPG learns from ``BATCH`` steps at least).
+BATCH: int = _shared(("MA2DBT", "MAT", "MAPPO", "MADDPG"), "batch_size")
 
 
 @dataclass(frozen=True)
@@ -46,40 +90,30 @@ class Row:
     """One row of the table: a registered algorithm (:data:`sb3_ma2dbt.registry.ALGORITHMS`) and its settings.
 
     :param algo: the registry name
-    :param kwargs: the constructor's settings (besides the env, ``seed`` and ``device``)
+    :param entries: env id → the row's entry of :data:`SETTINGS` (the policy and the constructor's settings besides
+        the env, ``seed`` and ``device``)
     :param per_run: settings that scale with the run, ``(budget, n_agents) -> kwargs``
     """
 
     algo: str
-    kwargs: dict[str, Any]
+    entries: dict[str, dict[str, Any]]
     per_run: Callable[[int, int], dict[str, Any]] = field(default=lambda budget, n_agents: {})
 
 
-#: The page's rows. The page was produced with the counterfactual baseline for both transformer rows (MA2DBT's
-#: default when it ran); it is pinned so that the command reproduces the page. "MAT" is MA2DBT with vanilla blocks
-#: and the product view (one token per agent) at the shared PPO settings, **not** the ``MAT`` preset
-#: (:mod:`sb3_ma2dbt.ma2dbt.presets`: GAE, 15 epochs, post-LN blocks, MAT's cross-attention), which would no longer
-#: be what ``docs/results/baselines.md`` reports.
+#: Settings of a row that scale with the run: IPPO's minibatch of BATCH team-steps is BATCH · n_agents agent-steps;
+#: MADDPG's learning start is openai/maddpg's (25 600 of 1M steps) scaled to the budget.
+_PER_RUN: dict[str, Callable[[int, int], dict[str, Any]]] = {
+    "IPPO": lambda budget, n_agents: {"batch_size": BATCH * n_agents},
+    "MADDPG": lambda budget, n_agents: {"learning_starts": max(budget // 20, BATCH)},
+}
+
+#: The page's rows (their settings: :data:`SETTINGS`). The page was produced with the counterfactual baseline for
+#: both transformer rows (MA2DBT's default when it ran); it is pinned so that the command reproduces the page.
+#: "MAT" is MA2DBT with vanilla blocks and the product view (one token per agent) at the shared PPO settings,
+#: **not** the ``MAT`` preset (:mod:`sb3_ma2dbt.ma2dbt.presets`: GAE, 15 epochs, post-LN blocks, MAT's
+#: cross-attention), which would no longer be what ``docs/results/baselines.md`` reports.
 ROWS: dict[str, Row] = {
-    "MA2DBT": Row("ma2dbt", {"baseline": "counterfactual", "batch_size": BATCH, **PPO_COMMON}),
-    "MAT": Row(
-        "ma2dbt",
-        {
-            "baseline": "counterfactual",
-            "batch_size": BATCH,
-            "policy_kwargs": {"block": "vanilla", "split_actions": False},
-            **PPO_COMMON,
-        },
-    ),
-    "MAPPO": Row("mappo", {"batch_size": BATCH, **PPO_COMMON}),
-    # IPPO's minibatch of BATCH team-steps is BATCH · n_agents agent-steps
-    "IPPO": Row("ippo", {"n_copies": 1, **PPO_COMMON}, lambda budget, n_agents: {"batch_size": BATCH * n_agents}),
-    # openai/maddpg's settings, its learning start (25 600) and update period (100) scaled to the budget
-    "MADDPG": Row(
-        "maddpg",
-        {"train_freq": 10, "batch_size": BATCH},
-        lambda budget, n_agents: {"learning_starts": max(budget // 20, BATCH)},
-    ),
+    row: Row(algo, SETTINGS[row], _PER_RUN.get(row, lambda budget, n_agents: {})) for row, algo in ROW_ALGORITHMS.items()
 }
 
 
@@ -91,13 +125,18 @@ def build(algo: str, env_id: str, seed: int, budget: int) -> Any:
     :param seed: the training seed
     :param budget: team-steps of training (MADDPG's learning start scales with it)
     :return: the model
-    :raises ValueError: for an unknown row
+    :raises ValueError: for an unknown row, or an env the row has no entry for
     """
     if algo not in ROWS:
         raise ValueError(f"Unknown algorithm {algo!r}; rows: {', '.join(ROWS)}.")
     row = ROWS[algo]
-    kwargs = {**row.kwargs, **row.per_run(budget, n_agents_of(env_id))}
-    return registry.algorithm(row.algo).load()("MlpPolicy", env_id, seed=seed, device="cpu", **kwargs)
+    if env_id not in row.entries:
+        raise ValueError(
+            f"No settings of {algo} on {env_id!r} in {BENCHMARKS_FILE} (section baselines); envs: {list(ENV_IDS)}"
+        )
+    zoo, kwargs = split_entry(row.entries[env_id])
+    kwargs.update(row.per_run(budget, n_agents_of(env_id)))
+    return registry.algorithm(row.algo).load()(zoo["policy"], env_id, seed=seed, device="cpu", **kwargs)
 
 
 def timesteps(algo: str, env_id: str, budget: int) -> int:
@@ -146,7 +185,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--eval-episodes", type=int, default=10)
     parser.add_argument("--algos", nargs="+", default=list(ROWS), choices=list(ROWS))
-    parser.add_argument("--envs", nargs="+", default=list(ENV_IDS))
+    parser.add_argument("--envs", nargs="+", default=list(ENV_IDS), choices=list(ENV_IDS))
     parser.add_argument("--out", default="docs/results/baselines.md")
     args = parser.parse_args(argv)
     th.set_num_threads(1)

@@ -4,13 +4,15 @@ The coordination game (``envs/coordination.py``) chains climbing games over sub-
 agents; its optimum is 1 per step. Rows: MA2DBT with DeLighT and vanilla blocks, and SB3 PPO with
 independent MultiDiscrete heads over the flattened team observation (the "independent-heads policy" of
 issue 2). Same budget, same envs, same evaluation (deterministic, 20 episodes on seeds 10_000…10_019,
-separate from the training seeds). Writes ``docs/results/coordination.md``.
+separate from the training seeds). Writes ``docs/results/coordination.md``. The rows' hyperparameters: the section
+``coordination`` of ``zoo_configs/benchmarks.yml`` (:data:`SETTINGS`, read and checked at import).
 """
 
 from __future__ import annotations
 
 import argparse
 import time
+from typing import Any
 
 import numpy as np
 import torch as th
@@ -19,15 +21,43 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_ma2dbt import MA2DBT
+from sb3_ma2dbt.common.benchmark_settings import EntryFormat, Section, benchmark_settings, split_entry
 from sb3_ma2dbt.common.evaluation import ModelActor, play, sample_std
 from sb3_ma2dbt.common.save_util import write_page
 from sb3_ma2dbt.info import markdown
 
 EVAL_SEEDS = range(10_000, 10_020)
+ENV_ID = "CoordinationGame-v0"
+#: Row of the table → the class it trains (SB3's PPO: independent MultiDiscrete heads).
+ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"ma2dbt-delight": MA2DBT, "ma2dbt-vanilla": MA2DBT, "ppo": PPO}
+#: What the benchmark reads of an entry: n_envs (DummyVecEnv copies), policy, policy_kwargs and the arguments.
+_ENTRY_FORMAT = EntryFormat(
+    reader="the coordination benchmark",
+    zoo_keys=frozenset({"n_envs", "policy", "policy_kwargs"}),
+    instead={"n_timesteps": "the budget is --budget", "env_kwargs": "the game's kwargs are the command line's"},
+    section_kind="row",
+)
+#: The section ``coordination`` of ``zoo_configs/benchmarks.yml``: row → ``CoordinationGame-v0`` → entry.
+SETTINGS: dict[str, dict[str, dict[str, Any]]] = benchmark_settings(
+    "coordination", {row: Section(cls, (ENV_ID,)) for row, cls in ALGORITHMS.items()}, _ENTRY_FORMAT
+)
 
 
-def train(algo: str, env_kwargs: dict, budget: int, seed: int):
-    """Train one model on 4 DummyVecEnv copies.
+def make_model(algo: str, env_kwargs: dict, seed: int) -> BaseAlgorithm:
+    """An untrained model of one row on its entry's DummyVecEnv copies (4) of ``CoordinationGame-v0``.
+
+    :param algo: a row of :data:`SETTINGS` (``"ma2dbt-delight"``, ``"ma2dbt-vanilla"`` or ``"ppo"``)
+    :param env_kwargs: kwargs of ``CoordinationGame-v0``
+    :param seed: training seed
+    :return: the model
+    """
+    zoo, kwargs = split_entry(SETTINGS[algo][ENV_ID])
+    venv = make_vec_env(ENV_ID, n_envs=zoo["n_envs"], seed=seed, env_kwargs=env_kwargs)
+    return ALGORITHMS[algo](zoo["policy"], venv, seed=seed, device="cpu", **kwargs)
+
+
+def train(algo: str, env_kwargs: dict, budget: int, seed: int) -> BaseAlgorithm:
+    """Train one model (:func:`make_model`) for ``budget`` team-steps.
 
     :param algo: ``"ma2dbt-delight"``, ``"ma2dbt-vanilla"`` or ``"ppo"``
     :param env_kwargs: kwargs of ``CoordinationGame-v0``
@@ -35,13 +65,7 @@ def train(algo: str, env_kwargs: dict, budget: int, seed: int):
     :param seed: training seed
     :return: the model
     """
-    venv = make_vec_env("CoordinationGame-v0", n_envs=4, seed=seed, env_kwargs=env_kwargs)
-    common = {"n_steps": 16, "batch_size": 64, "n_epochs": 10, "seed": seed, "device": "cpu"}
-    if algo == "ppo":
-        model = PPO("MlpPolicy", venv, ent_coef=0.01, learning_rate=5e-4, **common)
-    else:
-        model = MA2DBT("MlpPolicy", venv, policy_kwargs={"block": algo.split("-")[1], "d_model": 32}, **common)
-    return model.learn(budget)
+    return make_model(algo, env_kwargs, seed).learn(budget)
 
 
 def evaluate(model: BaseAlgorithm, env_kwargs: dict) -> float:
@@ -72,7 +96,7 @@ def main(argv: list[str] | None = None) -> None:
     th.set_num_threads(1)
     env_kwargs = {"n_agents": args.n_agents, "n_sub": args.n_sub, "n_contexts": args.n_contexts, "trap": not args.no_trap}
     rows = []
-    for algo in ("ma2dbt-delight", "ma2dbt-vanilla", "ppo"):
+    for algo in ALGORITHMS:
         scores, seconds = [], []
         for seed in args.seeds:
             start = time.perf_counter()
