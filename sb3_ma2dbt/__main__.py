@@ -68,7 +68,7 @@ def _escort_venv(copies: int, seed: int, level: str) -> VecEnv:
 
 
 def _scripted(level: str, episodes: int) -> list[dict[str, float]]:
-    from sb3_ma2dbt.evaluate import ScriptedActor, evaluate_actor
+    from sb3_ma2dbt.common.evaluation import ScriptedActor, evaluate_actor
 
     env = gym.make(ESCORT_ID, level=level)
     results = evaluate_actor(ScriptedActor(), env, [EVAL_SEED + j for j in range(episodes)])
