@@ -5,7 +5,7 @@ cross-locate the radars that cover the release point; thesis 6.3.2): MA2DBT trai
 copies, then the trained policy (sampled and deterministic), a uniformly random policy (among the allowed
 options) and the scripted policy each play one episode on the same held-out evaluation seeds (1,000,000 and
 up, never used in training), with action masks. The table shows the located radars, the success rate (every
-covering radar located) and the return, each as the mean ± std over the episodes.
+covering radar located) and the return, each as the mean ± the sample std (ddof = 1) over the episodes.
 
 ``--level`` picks another escort level (``jam3``, ``jam6``, ``full``); ``--env`` another registered env, where
 the trained policy's return is compared with the random policy's.
@@ -26,7 +26,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 import envs
 from sb3_ma2dbt import MA2DBT
 from sb3_ma2dbt.common.benchmark_settings import EntryFormat, Section, benchmark_settings, split_entry
-from sb3_ma2dbt.common.evaluation import evaluate_batch, model_batch_act, random_batch_act
+from sb3_ma2dbt.common.evaluation import evaluate_batch, model_batch_act, random_batch_act, sample_std
 
 ESCORT_ID = "EscortEnv-v0"
 #: First evaluation seed (training seeds are ``seed · 1000 + i``, far below).
@@ -80,7 +80,7 @@ def _row(label: str, results: list[dict[str, float]], keys: list[tuple[str, str]
     cells = []
     for key, _ in keys:
         values = np.array([r[key] for r in results])
-        cells.append(f"{values.mean():7.2f} ± {values.std():5.2f}")
+        cells.append(f"{values.mean():7.2f} ± {sample_std(values):5.2f}")
     return f"{label:<24}" + "".join(f"{c:>18}" for c in cells)
 
 
