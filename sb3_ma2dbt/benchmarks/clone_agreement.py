@@ -28,10 +28,8 @@ from typing import Any
 
 import numpy as np
 
+from sb3_ma2dbt.benchmarks.escort_learning import EVAL_SEED
 from sb3_ma2dbt.common.evaluation import ScriptedActor
-
-#: First evaluation seed (training seeds are ``seed · 1000 + i``, far below), as in ``escort_learning``.
-EVAL_SEED = 1_000_000
 
 
 def sub_action_names(has_recon: bool, has_jam: bool, variant: str) -> list[str]:
