@@ -273,8 +273,6 @@ class _Corrector(Actor):
         self.beta = beta
         self.rng = np.random.default_rng(seed)
         self.label = np.zeros(0, dtype=np.int64)
-        self.teacher_steps = 0
-        self.steps = 0
 
     def reset(self, env: gym.Env) -> None:
         """Start an episode for both.
@@ -302,9 +300,7 @@ class _Corrector(Actor):
         """
         self.label = np.asarray(self.teacher(obs, env), dtype=np.int64)
         played = np.asarray(self.learner(obs, env), dtype=np.int64)
-        self.steps += 1
         if self.beta > 0 and self.rng.random() < self.beta:
-            self.teacher_steps += 1
             return self.label
         return played
 
