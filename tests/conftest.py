@@ -100,3 +100,60 @@ def make_env() -> Callable[..., Any]:
 def rollout_steps() -> Callable[[BaseAlgorithm], int]:
     """:func:`_rollout_steps`: ``rollout_steps(model)``, a budget unit that fits every algorithm."""
     return _rollout_steps
+
+
+#: Fixture names that common pytest plugins define (pytest-benchmark, pytest-mock, pytest-xdist, pytest-cov,
+#: pytest-asyncio, pytest-datadir, syrupy, Faker, pytest-httpserver, pytest-freezer, requests-mock). Where such a
+#: plugin is installed, a test argument of the same name is the plugin's: CI's machine has pytest-benchmark, and
+#: one parametrized argument named ``benchmark`` stopped the whole run with an INTERNALERROR. The names are refused
+#: at collection, on every machine, so the clash shows here and not only where the plugin happens to be.
+PLUGIN_FIXTURES = frozenset(
+    {
+        "benchmark",
+        "benchmark_weave",
+        "mocker",
+        "class_mocker",
+        "module_mocker",
+        "package_mocker",
+        "session_mocker",
+        "worker_id",
+        "testrun_uid",
+        "cov",
+        "no_cover",
+        "event_loop",
+        "datadir",
+        "shared_datadir",
+        "original_datadir",
+        "snapshot",
+        "faker",
+        "httpserver",
+        "freezer",
+        "requests_mock",
+    }
+)
+
+
+def plugin_fixture_clashes(items: list[Any]) -> list[str]:
+    """The tests (node id without parameters) that take an argument named like a plugin's fixture.
+
+    :param items: collected test items (anything with ``nodeid`` and ``fixturenames``)
+    :return: sorted ``"<test>: <name>"`` lines, empty when nothing clashes
+    """
+    return sorted(
+        {
+            f"{item.nodeid.split('[')[0]}: {name}"
+            for item in items
+            for name in getattr(item, "fixturenames", ())
+            if name in PLUGIN_FIXTURES
+        }
+    )
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Refuse test arguments that a plugin's fixture of the same name would take over (:data:`PLUGIN_FIXTURES`)."""
+    clashes = plugin_fixture_clashes(items)
+    if clashes:
+        raise pytest.UsageError(
+            "test arguments named like a pytest plugin's fixture (rename them; see tests/conftest.py "
+            "PLUGIN_FIXTURES):\n  " + "\n  ".join(clashes)
+        )

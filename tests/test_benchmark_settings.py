@@ -157,7 +157,7 @@ def _load(benchmark: str, path: Path) -> None:
 
 
 @pytest.mark.parametrize(
-    ("benchmark", "change", "needles"),
+    ("section", "change", "needles"),
     [
         (
             "main_job",
@@ -208,10 +208,10 @@ def _load(benchmark: str, path: Path) -> None:
         ("main_job", lambda d: d.pop("main_job"), ["no benchmark section 'main_job'"]),
     ],
 )
-def test_a_bad_file_is_an_error_naming_the_entry_and_the_key(tmp_path: Path, benchmark: str, change, needles) -> None:
+def test_a_bad_file_is_an_error_naming_the_entry_and_the_key(tmp_path: Path, section: str, change, needles) -> None:
     path = _bad_file(tmp_path, change)
     with pytest.raises(ZooInputError) as excinfo:
-        _load(benchmark, path)
+        _load(section, path)
     assert str(path) in str(excinfo.value)
     for needle in needles:
         assert needle in str(excinfo.value), (needle, str(excinfo.value))
