@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from envs.escort import EscortEnv, fast_step, parallel_env
+from envs.escort.reward import TERMS
 from envs import native
 
 needs_compiler = pytest.mark.skipif(fast_step.load_library() is None, reason="no C compiler: the compiled step is unavailable")
@@ -67,6 +68,14 @@ def _assert_same_outputs(out_a, out_b, where):
                 assert other["episode_metrics"][key] == pytest.approx(value, rel=1e-12, abs=1e-12), (where, key)
 
 
+def _assert_same_reward_terms(ref, fast, where):
+    """The step's reward terms (``envs/escort/reward.py``): the numpy step's and the ones C wrote (``SD_TERM_*``)."""
+    terms_c = fast._fast.sd[fast_step.SD_TERMS]
+    np.testing.assert_allclose(terms_c, ref._reward_terms, rtol=1e-12, atol=1e-12, err_msg=where)
+    discrete = [TERMS.index(name) for name in ("recon", "safe", "losses", "success")]
+    assert np.array_equal(terms_c[discrete], ref._reward_terms[discrete]), where
+
+
 def _assert_same_state(env_a, env_b, where):
     for name in EXACT:
         a, b = getattr(env_a, name), getattr(env_b, name)
@@ -106,6 +115,7 @@ def _compare(steps, seed, lean=0.6, **kwargs):
         where = f"{kwargs} seed {seed} step {t}"
         _assert_same_outputs(out_a, out_b, where)
         _assert_same_state(ref, fast, where)
+        _assert_same_reward_terms(ref, fast, where)
         seen["captures"] += int(ref.captured_now.any())
         seen["edge"] += int(ref._at_edge)
         seen["jamming"] += int(ref._any_jamming)
@@ -267,9 +277,9 @@ def test_state_of_a_copied_env_follows_the_copy(fast: bool):
 @pytest.mark.parametrize("variant", ["paper", "reduced"])
 @pytest.mark.parametrize("level", ["full", "recon", "jam3", "jam6"])
 def test_both_steps_give_the_same_reward(level, variant):
-    """The team reward is written twice, in numpy (``EscortEnv._step_numpy``) and in C (``fast_step.c``, "metrics and
-    reward"): the compiled step hands it back without returning to Python. Pinned equal term by term (every weight
-    odd), on every level and variant, from random seeds, with UAV losses."""
+    """Both steps measure the reward terms (numpy: ``EscortEnv._step_numpy``; C: ``fast_step.c``, "metrics and the
+    reward terms") and ``envs/escort/reward.py`` weighs them: equal terms (``_compare`` checks each step) and equal
+    rewards with every weight odd, on every level and variant, from random seeds, with UAV losses."""
     seen = {"losses": 0, "jamming": 0, "captures": 0}
     for seed in np.random.default_rng([12, len(level), len(variant)]).integers(0, 2**31, size=2):
         out = _compare(400, int(seed), lean=0.8, level=level, variant=variant, max_cycles=200, uav_rcs_m2=5.0, **ODD_WEIGHTS)

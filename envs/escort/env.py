@@ -204,6 +204,9 @@ One team reward, the same for every agent (thesis 3.2.3), per step:
   radar). Not in the thesis: the episode ends at release, and without it the per-step safe
   reward would make completing the mission a loss of future reward.
 
+The reward is the weighted sum of these terms, computed in one place for the numpy and the compiled
+step (``envs/escort/reward.py``).
+
 Metrics
 -------
 At the episode's last step every agent's info holds ``episode_metrics`` (paper Table 1,
@@ -241,6 +244,7 @@ from pettingzoo import ParallelEnv
 
 from envs.escort import fast_step, physics
 from envs.escort.config import EscortConfig
+from envs.escort.reward import TERMS, team_reward, weights
 from envs.masks import mask_slices
 
 #: Level name -> number of pre-known radars (``None``: none, reconnaissance on).
@@ -475,6 +479,8 @@ class EscortEnv(ParallelEnv):
         self._radar_ids = np.arange(cfg.n_radars)
         self._nvec_unsigned = self.nvec.astype(np.uint64)
         self._inv_top_speed = 1.0 / self._speeds[-1]
+        self._reward_weights = weights(cfg)
+        self._reward_terms = np.zeros(len(TERMS))
         self._inv_top_power = 1.0 / self._jam_power_max
         self._obs_buf = np.zeros((self.n_agents, self.obs_dim))
         self._obs_slots = self._obs_buf[:, OWN_FEATURES : OWN_FEATURES + SLOT_FEATURES * cfg.n_radars].reshape(
@@ -802,28 +808,24 @@ class EscortEnv(ParallelEnv):
 
         # Metrics of the step.
         m = self._m
-        reward = 0.0
+        jam = 0.0
         if self._any_jamming:
             m["jam_effect_sum"] += float(np.add.reduce(self.jam_effect) / r)  # = jam_effect.mean(), without its wrapper
             per_radar = self.jam_effective.sum(axis=0)
             m["jammed_radar_steps"] += int(np.count_nonzero(per_radar))
             m["cooperative_jam_steps"] += int(np.count_nonzero(per_radar >= 2))
-            reward += cfg.reward_jam * float(self.jam_effect[self.covers].sum())
+            jam = float(self.jam_effect[self.covers].sum())
         m["uav_losses"] += n_killed
         m["success"] = int(success)
 
-        # Team reward. fast_step.c computes it again ("metrics and reward"): the compiled step hands it back without
-        # returning to Python, and a Python reward would cost it a callback per env per step. The two are pinned
-        # equal, term by term with odd weights, by tests/test_escort_fast.py::test_both_steps_give_the_same_reward.
+        # Team reward: this step's terms (reward.TERMS order), weighed in envs/escort/reward.py, as the compiled
+        # step's terms are (fast_step.c measures them too; tests/test_escort_fast.py compares them term by term).
         nearest = np.minimum.reduce(dist_u, axis=0)
-        reward += self._approach_reward(nearest, self._nearest)
+        closing_km, hold = self._approach_terms(nearest, self._nearest)
         self._nearest = nearest
-        reward += cfg.reward_recon * newly_ranked
-        if self.point_safe:
-            reward += cfg.reward_safe
-        reward -= cfg.reward_loss * n_killed
-        if success:
-            reward += cfg.reward_success
+        terms = self._reward_terms
+        terms[:] = (closing_km, hold, jam, newly_ranked, self.point_safe, n_killed, success)
+        reward = team_reward(terms, self._reward_weights)
 
         terminated = success or not self._any_alive
         truncated = (not terminated) and self.t >= self.max_cycles
@@ -1090,15 +1092,21 @@ class EscortEnv(ParallelEnv):
         else:
             self.bomber_phase = _PHASE_INGRESS if self.point_safe else _PHASE_HOLD
 
-    def _approach_reward(self, nearest: NDArray[np.float64], previous: NDArray[np.float64]) -> float:
-        cfg = self.cfg
-        dj = cfg.jam_range_km
-        closing = cfg.reward_closing * np.maximum(previous - nearest, 0.0)
-        hold = cfg.reward_hold * np.minimum(nearest * (1.0 / (0.6 * dj)), 1.0)
-        per_uav = np.where(nearest > dj, closing, hold)
+    def _approach_terms(self, nearest: NDArray[np.float64], previous: NDArray[np.float64]) -> tuple[float, float]:
+        """The approach terms of the reward (thesis eq. 3-13; ``closing_km`` and ``hold`` of :mod:`envs.escort.reward`).
+
+        :param nearest: each UAV's distance to its nearest radar after the step (km)
+        :param previous: the same before the step
+        :return: km closed by the live UAVs beyond ``d_j``, and the holding-band credit of those within it
+        """
+        dj = self.cfg.jam_range_km
+        far = nearest > dj
+        closing = np.where(far, np.maximum(previous - nearest, 0.0), 0.0)
+        hold = np.where(far, 0.0, np.minimum(nearest * (1.0 / (0.6 * dj)), 1.0))
         if not self._all_alive:
-            per_uav = per_uav * self.alive
-        return float(per_uav.sum())
+            closing = closing * self.alive
+            hold = hold * self.alive
+        return float(closing.sum()), float(hold.sum())
 
     # ------------------------------------------------------------------------------------------
     # observations, masks, state, metrics

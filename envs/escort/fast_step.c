@@ -565,7 +565,7 @@ static i64 reconnaissance(const i64 *P) {
     return newly;
 }
 
-/* bomber, success, metrics, reward, observations and masks */
+/* bomber, success, metrics, reward terms, observations and masks */
 static void phase_finish(const i64 *P) {
     const double *KD = PTR(const double, KD);
     const i64 *KI = PTR(const i64, KI);
@@ -578,7 +578,7 @@ static void phase_finish(const i64 *P) {
     const double *jam_effect = PTR(const double, JAM_EFFECT), *est = PTR(const double, ESTIMATE);
     const double *tpl = PTR(const double, SLOT_TEMPLATE), *dirs = PTR(const double, DIRS);
     double *bomber = PTR(double, BOMBER_POS), *nearest = PTR(double, NEAREST);
-    double *rowx = PTR(double, W_ROWX), *per = PTR(double, W_PER);
+    double *rowx = PTR(double, W_ROWX), *per = PTR(double, W_PER), *hold = PTR(double, W_HOLD);
     const i64 *heading = PTR(const i64, HEADING), *jam_target = PTR(const i64, JAM_TARGET);
     const i64 *rank = PTR(const i64, RANK), *offsets = PTR(const i64, OFFSETS);
     const u8 *alive = PTR(const u8, ALIVE), *warned = PTR(const u8, WARNED), *captured = PTR(const u8, CAPTURED_NOW);
@@ -615,10 +615,9 @@ static void phase_finish(const i64 *P) {
     S[S_PHASE] = phase;
     S[S_SUCCESS] = success;
 
-    /* metrics and reward: the numpy step's team reward (EscortEnv._step_numpy) term by term, kept here so that a
-     * step does not return to Python for it; tests/test_escort_fast.py::test_both_steps_give_the_same_reward pins
-     * the two equal */
-    double reward = 0.0;
+    /* metrics and the reward terms (envs/escort/reward.py weighs them, for this step and the numpy one alike);
+     * tests/test_escort_fast.py::test_both_steps_give_the_same_reward compares them with the numpy step's */
+    double jam = 0.0;
     if (any_jam) {
         SD[SD_JAM_SUM] += pw_sum(jam_effect, r) / (double)r;
         for (int i = 0; i < r; i++) {
@@ -630,7 +629,7 @@ static void phase_finish(const i64 *P) {
         int c = 0;
         for (int i = 0; i < r; i++)
             if (covers[i]) rowx[c++] = jam_effect[i];
-        reward += KD[KD_R_JAM] * pw_sum(rowx, c);
+        jam = pw_sum(rowx, c);
     }
     M[M_UAV_LOSSES] += n_killed;
     M[M_SUCCESS] = success;
@@ -639,20 +638,23 @@ static void phase_finish(const i64 *P) {
         double near = dt[2 + j];
         for (int i = 1; i < r; i++)
             if (dt[i * m + 2 + j] < near) near = dt[i * m + 2 + j];
-        const double gain = nearest[j] - near;
-        const double closing = KD[KD_R_CLOSING] * (gain >= 0.0 ? gain : 0.0);
-        const double h = near * KD[KD_INV_HOLD];
-        const double hold = KD[KD_R_HOLD] * (h <= 1.0 ? h : 1.0);
-        per[j] = near > dj ? closing : hold;
-        if (!all_alive) per[j] = per[j] * (double)alive[j];
+        const double gain = nearest[j] - near, h = near * KD[KD_INV_HOLD];
+        const int far = near > dj;
+        per[j] = far ? (gain >= 0.0 ? gain : 0.0) : 0.0;
+        hold[j] = far ? 0.0 : (h <= 1.0 ? h : 1.0);
+        if (!all_alive) {
+            per[j] = per[j] * (double)alive[j];
+            hold[j] = hold[j] * (double)alive[j];
+        }
         nearest[j] = near;
     }
-    reward += pw_sum(per, n);
-    reward += KD[KD_R_RECON] * (double)S[S_NEWLY];
-    if (point_safe) reward += KD[KD_R_SAFE];
-    reward -= KD[KD_R_LOSS] * (double)n_killed;
-    if (success) reward += KD[KD_R_SUCCESS];
-    SD[SD_REWARD] = reward;
+    SD[SD_TERM_CLOSING_KM] = pw_sum(per, n);
+    SD[SD_TERM_HOLD] = pw_sum(hold, n);
+    SD[SD_TERM_JAM] = jam;
+    SD[SD_TERM_RECON] = (double)S[S_NEWLY];
+    SD[SD_TERM_SAFE] = (double)point_safe;
+    SD[SD_TERM_LOSSES] = (double)n_killed;
+    SD[SD_TERM_SUCCESS] = (double)success;
     const int terminated = success || !S[S_ANY_ALIVE];
     S[S_TERMINATED] = terminated;
     S[S_TRUNCATED] = !terminated && S[S_T] >= KI[KI_MAX_CYCLES];

@@ -16,7 +16,7 @@ What runs where, per step (the numpy methods of the env named in brackets):
    (``_looks_and_fire``) and the capture mask; it returns the number of captures ``e``;
 3. Python: ``e`` Gaussian bearing noises from ``np_random`` (as the numpy path draws them);
 4. C, phase 1: cross-location and knowledge (``_reconnaissance``, with ``_update_coverage``), then the bomber,
-   success, metrics, reward, observations and action masks. When a radar joins the threat ranking it stops
+   success, metrics, the reward terms, observations and action masks. When a radar joins the threat ranking it stops
    before the bomber; Python runs ``_update_ranking`` (numpy, rare) and C phase 2 finishes the step.
 
 Equivalence. The C code performs the numpy path's floating-point operations in the same order, with numpy's ``mod``
@@ -58,6 +58,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from envs import native
+from envs.escort import reward
 
 if TYPE_CHECKING:
     from envs.escort.env import EscortEnv
@@ -68,7 +69,7 @@ __all__ = ["Counters", "FastStep", "load_library"]
 _KD = (
     "HALF INV_DIAG START_X START_Y REL_X REL_Y WAY_X WAY_Y NOISE INV_NOISE C_JAM G_T BW HALF_BW SIDE_K SAFE_PD "
     "SCAN_DEPTH COS_HALF RECON_Q CROSS_LO CROSS_HI FIRE_RANGE KILL_P RELOAD_S BOMBER_SPEED SAFE_TIME INV_TOP_SPEED "
-    "INV_TOP_POWER JAM_RANGE INV_HOLD R_CLOSING R_HOLD R_RECON R_JAM R_SAFE R_LOSS R_SUCCESS COV_R COV_R2 COV_BIG "
+    "INV_TOP_POWER JAM_RANGE INV_HOLD COV_R COV_R2 COV_BIG "
     "COV_BB COV_SBIG COV_DISC COV_PI_BB_DISC TABLE_X0 TABLE_STEP DIAG TOP_SPEED JAM_POWER_MAX BAND_CAPS_F"
 ).split()
 _KI = (
@@ -79,7 +80,11 @@ _S = (
     "T POINT_SAFE SAFE_STREAK MAX_STREAK PHASE ALL_ALIVE ANY_ALIVE ANY_JAM RELOADING AT_EDGE NRANK SUCCESS "
     "TERMINATED TRUNCATED KILLED NEWLY EVENTS"
 ).split()
-_SD = ["REWARD", "JAM_SUM"]
+#: the float scalars: the episode's ``jam_effect_sum``, then the step's reward terms (weighed in Python, in
+#: ``envs/escort/reward.py``: one reward for both steps)
+_SD = ["JAM_SUM"] + ["TERM_" + name.upper() for name in reward.TERMS]
+#: where the reward terms sit in ``_SD``
+SD_TERMS = slice(1, 1 + len(reward.TERMS))
 #: the env's counters (``env._m``) kept by C, in ``_M`` order, then the float one in ``SD``
 _M = (
     "recon_results results_used fixes fixes_cooperative blue_guided_fire jammed_radar_steps cooperative_jam_steps "
@@ -133,7 +138,7 @@ _STATE = {
 _CONST = ["SPEED_TABLE", "MOVE_TABLE", "ROT_TABLE", "JAM_POWERS", "SIGNAL_UNIT", "TABLE_DB", "TABLE_PD", "OFFSETS", "DIRS"]
 _IO = ["KD", "KI", "S", "SD", "M", "ACT", "U", "NOISE_IN", "OBS", "MASK", "RANK"]
 _SCRATCH = ["W_PD", "W_RT", "W_DT", "W_ACTIVE", "W_EV", "W_OBSP", "W_OBSU", "W_NFIX", "W_SX", "W_SY", "W_USED",
-            "W_OK", "W_ROWX", "W_ROWY", "W_BIN", "W_VALID", "W_KILLED", "W_PER"]  # fmt: skip
+            "W_OK", "W_ROWX", "W_ROWY", "W_BIN", "W_VALID", "W_KILLED", "W_PER", "W_HOLD"]  # fmt: skip
 _POINTERS = [name.upper().lstrip("_") for name in _STATE] + _CONST + _IO + _SCRATCH
 
 
@@ -200,7 +205,7 @@ class Counters(MutableMapping):
     """``env._m`` in the compiled path: the episode counters, read from and written to C's arrays.
 
     :param ints: the integer counters (``_M`` order)
-    :param floats: the float scalars; ``floats[1]`` is ``jam_effect_sum``
+    :param floats: the float scalars; ``floats[0]`` is ``jam_effect_sum``
     """
 
     def __init__(self, ints: np.ndarray, floats: np.ndarray) -> None:
@@ -210,12 +215,12 @@ class Counters(MutableMapping):
 
     def __getitem__(self, key: str) -> int | float:
         if key == "jam_effect_sum":
-            return float(self._floats[1])
+            return float(self._floats[0])
         return int(self._ints[self._index[key]])
 
     def __setitem__(self, key: str, value: float) -> None:
         if key == "jam_effect_sum":
-            self._floats[1] = value
+            self._floats[0] = value
         else:
             self._ints[self._index[key]] = value
 
@@ -257,8 +262,6 @@ class FastStep:
         kd.update(BOMBER_SPEED=cfg.bomber_speed_kms, SAFE_TIME=cfg.release_safe_time_s)
         kd.update(INV_TOP_SPEED=env._inv_top_speed, INV_TOP_POWER=env._inv_top_power)
         kd.update(JAM_RANGE=cfg.jam_range_km, INV_HOLD=1.0 / (0.6 * cfg.jam_range_km))
-        kd.update(R_CLOSING=cfg.reward_closing, R_HOLD=cfg.reward_hold, R_RECON=cfg.reward_recon)
-        kd.update(R_JAM=cfg.reward_jam, R_SAFE=cfg.reward_safe, R_LOSS=cfg.reward_loss, R_SUCCESS=cfg.reward_success)
         # physics.disc_coverage_fraction's constants, computed as it computes them
         radius, big = float(cfg.release_area_radius_km), np.float64(env._bomber_range)
         kd.update(COV_R=radius, COV_R2=radius**2, COV_BIG=big, COV_BB=np.square(big), COV_SBIG=np.maximum(big, 1e-12))
@@ -318,6 +321,7 @@ class FastStep:
             "W_VALID": np.zeros(n, dtype=np.uint8),
             "W_KILLED": np.zeros(n, dtype=np.uint8),
             "W_PER": np.zeros(n),
+            "W_HOLD": np.zeros(n),
         }
         self._scratch = scratch
         self._buffers: dict[str, np.ndarray] = {}
@@ -366,7 +370,8 @@ class FastStep:
         s[_S.index("AT_EDGE")] = env._at_edge
         counters = env._m
         self.m[:] = [counters[name] for name in _M]
-        self.sd[:] = [0.0, counters["jam_effect_sum"]]
+        self.sd[:] = 0.0
+        self.sd[0] = counters["jam_effect_sum"]
         env._m = Counters(self.m, self.sd)
         self._rank_view = self.rank[:0]
         self._adopt_ranking()
@@ -484,4 +489,4 @@ class FastStep:
         env._any_jamming = any_jam == 1
         env._reloading = reloading == 1
         env._at_edge = at_edge == 1
-        return float(self.sd[0]), terminated == 1, truncated == 1
+        return reward.team_reward(self.sd[SD_TERMS], env._reward_weights), terminated == 1, truncated == 1

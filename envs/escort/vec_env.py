@@ -56,6 +56,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices,
 
 from envs.escort import fast_step
 from envs.escort.env import EscortEnv
+from envs.escort.reward import team_reward
 
 __all__ = ["EscortVecEnv"]
 
@@ -125,11 +126,11 @@ class EscortVecEnv(VecEnv):
             self._sd = np.zeros((count, len(fast_step._SD)), dtype=np.float64)
             for i, env in enumerate(self.envs):
                 env._fast.share(self._act[i], self._obs[i], self._mask[i], self._s[i], self._sd[i])  # type: ignore[union-attr]
-            self._reward = self._sd[:, 0]
         else:
-            self._reward = np.zeros(count)
             self._term = np.zeros(count, dtype=bool)
             self._trunc = np.zeros(count, dtype=bool)
+        self._reward = np.zeros(count)
+        self._reward_weights = first._reward_weights
         self._tables: np.ndarray | None = None
         self._ret = np.zeros(count, dtype=np.int64)
         self._stale = np.zeros(count, dtype=bool)
@@ -390,6 +391,7 @@ class EscortVecEnv(VecEnv):
         lib.escort_step_batch(tables, count, 1, self._ret_ptr)
         for i in np.flatnonzero(ret).tolist():  # a radar joins the threat ranking: numpy, then the rest in C
             envs[i]._fast.finish_ranking()  # type: ignore[union-attr]
+        self._reward[:] = team_reward(self._sd[:, fast_step.SD_TERMS], self._reward_weights)
         self._stale[:] = True
         s = self._s
         return s[:, _S_TERMINATED] == 1, s[:, _S_TRUNCATED] == 1

@@ -1,0 +1,133 @@
+"""The escort team reward (``envs/escort/reward.py``), recomputed from the env's state by hand.
+
+Each step's reward is checked against the thesis' terms (eq. 3-13 and 3.2.3) evaluated here, independently of both
+implementations of a step: nearest-radar distances from the true UAV and radar positions, losses from ``alive``,
+new radars from ``ranked``, the safe flag and the covering radars' jam effect, weighed in plain Python.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from envs.escort import fast_step, parallel_env
+from envs.escort.reward import TERMS, team_reward, weights
+from envs.escort.scripted import ScriptedPolicy
+from tests.test_escort_fast import ODD_WEIGHTS, _actions
+
+needs_compiler = pytest.mark.skipif(fast_step.load_library() is None, reason="no C compiler: the compiled step is unavailable")
+FAST = [False, pytest.param(True, marks=needs_compiler)]
+
+
+def _nearest(env) -> np.ndarray:
+    """Each UAV's distance to its nearest radar (km), from the positions."""
+    gaps = env.uav_pos[None, :, :] - env.radar_pos[:, None, :]  # (r, n, 2)
+    return np.sqrt((gaps**2).sum(axis=-1)).min(axis=0)
+
+
+def _hand_reward(env, before: dict, success: bool) -> tuple[float, dict]:
+    """The step's reward as the thesis writes it, from the state before (``before``) and after the step."""
+    cfg, w = env.cfg, ODD_WEIGHTS
+    near, alive = _nearest(env), np.asarray(env.alive, dtype=bool)
+    dj = cfg.jam_range_km
+    terms = {"closing_km": 0.0, "hold": 0.0}
+    for j in range(env.n_agents):
+        if not alive[j]:
+            continue
+        if near[j] > dj:
+            terms["closing_km"] += max(before["near"][j] - near[j], 0.0)
+        else:
+            terms["hold"] += min(near[j] / (0.6 * dj), 1.0)
+    terms["jam"] = float(sum(e for e, c in zip(env.jam_effect, env.covers) if c)) if env._any_jamming else 0.0
+    terms["recon"] = int(np.count_nonzero(env.ranked)) - before["ranked"]
+    terms["safe"] = int(env.point_safe)
+    terms["losses"] = before["alive"] - int(np.count_nonzero(alive))
+    terms["success"] = int(success)
+    reward = (
+        w["reward_closing"] * terms["closing_km"]
+        + w["reward_hold"] * terms["hold"]
+        + w["reward_jam"] * terms["jam"]
+        + w["reward_recon"] * terms["recon"]
+        + w["reward_safe"] * terms["safe"]
+        - w["reward_loss"] * terms["losses"]
+        + w["reward_success"] * terms["success"]
+    )
+    return reward, terms
+
+
+def _run(env, act, seed: int, steps: int, one_episode: bool = False) -> dict[str, float]:
+    """Step ``env`` with ``act(observations)`` and check every step's reward by hand; return the summed terms.
+
+    :param one_episode: stop at the end of the first episode (else reset and go on for ``steps`` steps)
+    """
+    seen = dict.fromkeys(TERMS, 0.0)
+    observations, _ = env.reset(seed=seed)
+    for t in range(steps):
+        if not env.agents:
+            if one_episode:
+                break
+            observations, _ = env.reset()
+        before = {
+            "near": _nearest(env),
+            "ranked": int(np.count_nonzero(env.ranked)),
+            "alive": int(np.count_nonzero(env.alive)),
+        }
+        observations, rewards, terms, _, infos = env.step(act(observations))
+        metrics = next(iter(infos.values())).get("episode_metrics", {})
+        success = bool(metrics.get("success", 0)) and any(terms.values())
+        expected, parts = _hand_reward(env, before, success)
+        got = set(rewards.values())
+        assert len(got) == 1, got  # one team reward
+        (reward,) = got
+        assert math.isclose(reward, expected, rel_tol=1e-9, abs_tol=1e-9), (seed, t, reward, expected, parts)
+        for name, value in parts.items():
+            seen[name] += abs(value)
+    return seen
+
+
+@pytest.mark.parametrize("fast", FAST)
+@pytest.mark.parametrize("level", ["full", "jam3", "recon"])
+def test_random_steps_reward_every_term_as_written(level, fast):
+    """Random flights that lose UAVs (a large radar cross-section), jam and scout: every step's reward by hand."""
+    env = parallel_env(fast=fast, level=level, max_cycles=150, uav_rcs_m2=5.0, **ODD_WEIGHTS)
+    rng = np.random.default_rng([7, len(level)])
+    seen = dict.fromkeys(TERMS, 0.0)
+    for seed in (3, 4):
+        for name, value in _run(env, lambda obs: _actions(env, rng, 0.8), seed, 300).items():
+            seen[name] += value
+    assert seen["losses"] > 0 and seen["closing_km"] > 0 and seen["hold"] > 0
+    assert (seen["jam"] > 0) == (level != "recon")
+    if level != "jam3":  # jam3 knows its radars from the start: nothing to locate
+        assert seen["recon"] > 0
+
+
+@pytest.mark.parametrize("fast", FAST)
+def test_scripted_episodes_reward_safety_and_success_as_written(fast):
+    """The scripted policy makes the point safe and releases the bomber: the safe and success terms by hand."""
+    env = parallel_env(fast=fast, **ODD_WEIGHTS)
+    policy = ScriptedPolicy(env)
+    seen = dict.fromkeys(TERMS, 0.0)
+    for seed in (2000, 2001):
+        policy.reset()
+        for name, value in _run(env, policy, seed, env.max_cycles, one_episode=True).items():
+            seen[name] += value
+    assert seen["safe"] > 0 and seen["success"] >= 1 and seen["jam"] > 0
+
+
+def test_weights_follow_the_config_and_a_batch_adds_up_as_one_step():
+    env = parallel_env(**ODD_WEIGHTS)
+    w = weights(env.cfg)
+    expected = [0.037, 0.0071, 0.023, 1.9, 0.11, -3.3, 7.7]  # ODD_WEIGHTS in TERMS order, the loss negated
+    assert TERMS == ("closing_km", "hold", "jam", "recon", "safe", "losses", "success")
+    assert w.tolist() == expected
+    rng = np.random.default_rng(0)
+    batch = rng.uniform(0.0, 3.0, size=(5, len(TERMS)))
+    sums = team_reward(batch, w)
+    assert sums.shape == (5,)
+    for row, total in zip(batch, sums):
+        assert team_reward(row, w) == total  # bit for bit: the same additions in the same order
+        assert total == pytest.approx(sum(x * v for x, v in zip(row, expected)), rel=1e-12)
+    with pytest.raises(ValueError, match="7 reward terms"):
+        team_reward(batch[:, :3], w)
