@@ -255,3 +255,36 @@ def test_the_zoo_trains_and_evaluates_the_escort_on_the_batched_vec_env(tmp_path
         assert isinstance(venv.unwrapped, EscortVecEnv)
     assert train_env.unwrapped.num_envs == 2 and train_env.unwrapped.get_attr("max_cycles") == [50, 50]
     assert (tmp_path / "run" / "0.monitor.csv").is_file()
+
+
+def test_every_critic_of_the_state_gets_it_from_a_new_env_and_from_set_env():
+    """MAPPO's critic and MA2DBT's Q critic read ``info["state"]``: the batched vec env is asked for it at setup and
+    by ``set_env`` (a loaded model, the curriculum's next level); a model that does not read it leaves it off.
+    (``python -m sb3_ma2dbt.train --algo mappo --env EscortEnv-v0`` stopped at its first step without it.)"""
+    from sb3_ma2dbt import MA2DBT, MAPPO
+
+    small = {"d_model": 16, "transformer_kwargs": {"delight_n_min": 2, "delight_n_max": 4}}
+    makers = {
+        "mappo": lambda env, **kw: MAPPO("MlpPolicy", env, n_steps=8, batch_size=8, n_epochs=1, seed=0, **kw),
+        "ma2dbt counterfactual": lambda env, **kw: MA2DBT(
+            "MlpPolicy", env, baseline="counterfactual", n_steps=8, batch_size=8, n_epochs=1, policy_kwargs=small, seed=0, **kw
+        ),
+    }
+    for name, make in makers.items():
+        env = EscortVecEnv(2, seed=0, n_agents=2, max_cycles=30)
+        assert env.with_state is False
+        model = make(env)
+        assert env.with_state is True, name
+        model.learn(32)
+        other = EscortVecEnv(2, seed=5, n_agents=2, max_cycles=30)
+        model.set_env(other)
+        assert other.with_state is True, name
+        model.learn(32, reset_num_timesteps=False)
+        assert model.num_timesteps == 64, name
+    for model in (
+        MAPPO("MlpPolicy", EscortVecEnv(2, seed=0, n_agents=2), n_steps=8, policy_kwargs={"state_dim": 0}),
+        MA2DBT("MlpPolicy", EscortVecEnv(2, seed=0, n_agents=2), baseline="gae", n_steps=8, policy_kwargs=small),
+    ):
+        assert model.get_env().get_attr("with_state") == [False, False]
+        model.set_env(EscortVecEnv(2, seed=0, n_agents=2))
+        assert model.get_env().get_attr("with_state") == [False, False]

@@ -252,10 +252,8 @@ class CurriculumCallback(BaseCallback):
         model = self.model
         if env.num_envs != model.n_envs:
             raise ValueError(f"stage {self.stage} ({stage.level}) has {env.num_envs} envs, the model {model.n_envs}")
-        if getattr(model, "uses_critic", False) and env.has_attr("with_state"):
-            env.set_attr("with_state", True)  # the critic's state, as MA2DBT's setup asks of the first env
         old = model.get_env()
-        model.set_env(env)  # checks the spaces
+        model.set_env(env)  # checks the spaces; a critic's state is switched on (TeamAlgorithm.set_env)
         if old is not None:
             old.close()
         model._last_obs = env.reset()  # type: ignore[assignment]

@@ -245,6 +245,10 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         """Whether the baseline needs the Q critic."""
         return get_baseline(self.baseline).needs_critic
 
+    def _wants_env_state(self) -> bool:
+        """The Q critic reads the env's state (``info["state"]``) unless it fell back to the joint observation."""
+        return self.uses_critic and self.state_source != "obs"
+
     def _setup_critic(self) -> None:
         """Build the Q critic, its target and its optimizer (critic baselines only).
 
@@ -256,8 +260,7 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         self.critic_optimizer: th.optim.Optimizer | None = None
         if not self.uses_critic:
             return
-        if self.env is not None and self.env.has_attr("with_state"):
-            self.env.set_attr("with_state", True)  # EscortVecEnv builds info["state"] only when asked
+        self._ask_env_for_state()  # EscortVecEnv builds info["state"] only when asked
         if self.state_dim is None:  # a new model (a loaded one keeps its saved state_dim / state_source)
             self.state_source, self.state_dim = self._find_state(self.env)
             if self.state_source == "obs" and self.verbose >= 1:

@@ -170,6 +170,11 @@ class MAPPO(TeamAlgorithm, OnPolicyAlgorithm):
         if _init_setup_model:
             self._setup_model()
 
+    def _wants_env_state(self) -> bool:
+        """The centralised critic reads the env's state unless ``state_dim`` is 0 (the joint observation)."""
+        policy = getattr(self, "policy", None)
+        return policy is not None and policy.state_dim > 0
+
     def _setup_model(self) -> None:
         self._setup_lr_schedule()
         self.set_random_seed(self.seed)
@@ -183,6 +188,7 @@ class MAPPO(TeamAlgorithm, OnPolicyAlgorithm):
             self.observation_space, self.action_space, self.lr_schedule, **self.policy_kwargs
         )
         self.policy = self.policy.to(self.device)
+        self._ask_env_for_state()  # EscortVecEnv builds info["state"] only when asked
         self.rollout_buffer = MAPPORolloutBuffer(
             self.n_steps,
             self.observation_space,  # type: ignore[arg-type]
