@@ -1,9 +1,11 @@
 """The escort learning-curve benchmark: a tiny run end to end, resuming, the page, the hyperparameter parser."""
 
 import json
+import warnings
 
 import numpy as np
 import pytest
+import torch as th
 from scipy import stats
 
 from sb3_ma2dbt.benchmarks import escort_learning as bench
@@ -159,3 +161,99 @@ def test_a_dagger_warm_start_adds_rounds_on_further_training_seeds(tmp_path):
     assert result["accuracy"] == rounds[-1]["accuracy"] and "accuracy_before_dagger" in result
     page = out.read_text()
     assert "2 DAgger rounds of 1 episodes" in page and "this verdict does not decide it" in page
+
+
+def _pickle_the_schedule_as_a_benchmark_worker_did(path):
+    """Save the zip again with its learning-rate schedule pickled as ``__mp_main__.LinearSchedule``: what runs made
+    in the benchmark's worker processes stored before the class moved to ``sb3_ma2dbt.common.schedules``."""
+    import sys
+    import types
+
+    from stable_baselines3.common.utils import FloatSchedule
+
+    from sb3_ma2dbt import MA2DBT
+
+    model = MA2DBT.load(path, device="cpu")
+    fake = types.ModuleType("__mp_main__")
+    stale = type("LinearSchedule", (), {"__init__": lambda self, x: setattr(self, "initial", x)})
+    stale.__call__ = lambda self, progress: self.initial * progress
+    stale.__module__ = fake.__name__
+    fake.LinearSchedule = stale
+    before = sys.modules.get("__mp_main__")
+    sys.modules["__mp_main__"] = fake
+    try:
+        model.learning_rate = stale(1e-3)
+        model.lr_schedule = FloatSchedule(model.learning_rate)
+        model.save(path)
+    finally:
+        if before is None:
+            del sys.modules["__mp_main__"]
+        else:
+            sys.modules["__mp_main__"] = before
+    with pytest.warns(UserWarning, match="Could not deserialize object learning_rate"):
+        MA2DBT.load(path, device="cpu")
+
+
+def test_a_finished_run_exports_to_the_zoo_layout_that_evaluate_reads(tmp_path):
+    """``--export``: the run's zip and a config in ``<folder>/ma2dbt/EscortEnv-v0_<n>/``; its command trains nothing
+    new (the same settings); ``python -m sb3_ma2dbt.evaluate --algo ma2dbt -f <folder>`` plays it on its env."""
+    import shlex
+
+    import yaml
+
+    from sb3_ma2dbt import evaluate
+
+    runs, agents = tmp_path / "runs", tmp_path / "agents"
+    record_path = runs / "recon" / "seed_0.json"
+    hyperparams = {
+        "n_steps": 32,
+        "batch_size": 32,
+        "learning_rate": "lin_1e-3",
+        "policy_kwargs": {"d_model": 16, "value_norm": True},
+        "gamma": 0.995,
+    }
+    task = {
+        "level": "recon",
+        "seed": 0,
+        "budget": 64,
+        "eval_every": 64,
+        "eval_episodes": 1,
+        "n_envs": 2,
+        "hyperparams": hyperparams,
+        "env_kwargs": {"max_cycles": 30},
+        "path": str(record_path),
+        "warm_start": {"episodes": 1, "epochs": 1},
+    }
+    bench._run_and_store(task)
+    _pickle_the_schedule_as_a_benchmark_worker_did(record_path.with_suffix(".zip"))
+    stamp = record_path.stat().st_mtime_ns
+    with pytest.raises(SystemExit):  # a run that does not exist is one error line
+        bench.main(["--runs", str(runs), "--seeds", "7", "--export", str(agents)])
+    bench.main(["--runs", str(runs), "--seeds", "0", "--export", str(agents)])
+    bench.main(["--runs", str(runs), "--seeds", "0", "--export", str(agents)])
+    run = agents / "ma2dbt" / "EscortEnv-v0_2"  # the second export is the next run, as the zoo numbers them
+    from sb3_ma2dbt import MA2DBT
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # every saved object loads, the schedules included
+        exported = MA2DBT.load(run / "EscortEnv-v0.zip", device="cpu")
+    with pytest.warns(UserWarning, match="Could not deserialize"):  # the stale schedule: weights load all the same
+        source = MA2DBT.load(record_path.with_suffix(".zip"), device="cpu")
+    assert exported.learning_rate(0.5) == pytest.approx(5e-4) and exported.lr_schedule(0.25) == pytest.approx(2.5e-4)
+    assert type(exported.learning_rate).__module__ == "sb3_ma2dbt.common.schedules"
+    for name, value in source.policy.state_dict().items():
+        assert th.equal(exported.policy.state_dict()[name], value), name
+    with open(run / "EscortEnv-v0" / "config.yml") as f:
+        config = dict(yaml.load(f, Loader=yaml.UnsafeLoader))
+    assert config["env_kwargs"] == {"max_cycles": 30, "level": "recon"} and config["n_timesteps"] == 64
+    assert config["learning_rate"] == "lin_1e-3" and config["policy_kwargs"] == "dict(d_model=16, value_norm=True)"
+    train, export = (run / "EscortEnv-v0" / "command.txt").read_text().splitlines()
+    assert shlex.split(export)[3:] == ["--runs", str(runs), "--levels", "recon", "--seeds", "0", "--export", str(agents)]
+    again = shlex.split(train)[3:]
+    assert bench.parse_hyperparams(again[again.index("--hyperparams") + 1 : again.index("--warm-start")]) == hyperparams
+    bench.main([*again, "--out", str(tmp_path / "again.md")])  # the same settings: the finished run is kept
+    assert record_path.stat().st_mtime_ns == stamp
+    evaluate.main(["--env", "EscortEnv-v0", "--algo", "ma2dbt", "-f", str(agents), "-n", "1", "-o", str(tmp_path / "ev")])
+    table = json.loads((tmp_path / "ev.json").read_text())
+    (row,) = table["rows"]
+    assert row["env_kwargs"] == {"max_cycles": 30, "level": "recon"}

@@ -33,6 +33,7 @@ import multiprocessing
 import os
 import pathlib
 import platform
+import shlex
 import sys
 import time
 from typing import Any
@@ -40,6 +41,7 @@ from typing import Any
 import numpy as np
 
 from sb3_ma2dbt.common.save_util import write_atomic
+from sb3_ma2dbt.common.schedules import LinearSchedule
 
 LEVELS = ("recon", "jam3", "jam6", "full")
 #: First evaluation seed; training seeds are ``seed * 1000 + i`` (i < n_envs ≤ 1000), far below it.
@@ -135,19 +137,6 @@ def with_schedules(hyperparams: dict[str, Any]) -> dict[str, Any]:
                 raise ValueError(f"{key}: a number or 'lin_<x>', got {value!r}")
             out[key] = LinearSchedule(float(value[4:]))
     return out
-
-
-class LinearSchedule:
-    """``x · progress_remaining``: from ``x`` at the start of ``learn`` to 0 at its end (picklable).
-
-    :param initial: the value at the start
-    """
-
-    def __init__(self, initial: float) -> None:
-        self.initial = initial
-
-    def __call__(self, progress_remaining: float) -> float:
-        return self.initial * progress_remaining
 
 
 def train_run(task: dict[str, Any]) -> dict[str, Any]:
@@ -586,6 +575,125 @@ def parse_hyperparams(items: list[str]) -> dict[str, Any]:
     return out
 
 
+def format_hyperparams(hyperparams: dict[str, Any]) -> list[str]:
+    """The inverse of :func:`parse_hyperparams`: ``key:value`` items that parse back to ``hyperparams``.
+
+    :param hyperparams: MA2DBT keyword arguments (literals, ``dict`` of literals, ``lin_<x>`` strings)
+    :return: the command-line items
+    """
+    items = []
+    for key, value in hyperparams.items():
+        if isinstance(value, dict):
+            text = "dict(" + ", ".join(f"{k}={v!r}" for k, v in value.items()) + ")"
+        elif isinstance(value, str) and value.startswith("lin_"):
+            text = value
+        else:
+            text = repr(value)
+        items.append(f"{key}:{text}")
+    return items
+
+
+def run_command(record: dict[str, Any], runs: str | os.PathLike[str]) -> str:
+    """The command that trains one stored run again (its level and seed alone; the same settings).
+
+    :param record: the stored run
+    :param runs: its ``--runs`` folder
+    :return: a shell command line
+    """
+    args = ["python", "-m", "sb3_ma2dbt.benchmarks.escort_learning", "--levels", record["level"]]
+    args += ["--seeds", str(record["seed"]), "--budget", str(record["budget"]), "--eval-every", str(record["eval_every"])]
+    args += ["--eval-episodes", str(record["eval_episodes"]), "--n-envs", str(record["n_envs"])]
+    args += ["--max-cycles", str(record["env_kwargs"]["max_cycles"]), "--runs", str(runs)]
+    if record["hyperparams"]:
+        args += ["--hyperparams", *format_hyperparams(record["hyperparams"])]
+    warm = record.get("warm_start")
+    if warm:
+        args += ["--warm-start", str(warm["episodes"]), "--warm-start-epochs", str(warm["epochs"])]
+        if warm.get("dagger_rounds"):
+            args += ["--dagger-rounds", str(warm["dagger_rounds"]), "--dagger-episodes", str(warm["dagger_episodes"])]
+    return " ".join(shlex.quote(a) for a in args)
+
+
+def export_run(record_path: str | os.PathLike[str], folder: str | os.PathLike[str]) -> pathlib.Path:
+    """Copy a finished run into the RL Zoo's layout, ``<folder>/ma2dbt/EscortEnv-v0_<n>/`` (the next free ``n``).
+
+    The run folder gets the model ``EscortEnv-v0.zip`` and, in ``EscortEnv-v0/``, the ``config.yml`` that
+    ``python -m sb3_ma2dbt.evaluate`` reads the env kwargs from (the hyperparameters, the budget, the env kwargs;
+    the level only when it is not the env id's default ``full``), ``command.txt`` (the command that trains the run
+    again, then this export) and ``escort_learning.json`` (the run's record and learning curve). Every file is
+    written atomically; the model is saved again with schedules that load anywhere (:func:`_save_loadable`).
+
+    :param record_path: the run's ``<runs>/<level>/seed_<s>.json`` (its zip beside it)
+    :param folder: the trained-agents folder (``-f`` of ``evaluate``)
+    :return: the new run folder
+    :raises FileNotFoundError: without the record or its zip
+    """
+    from collections import OrderedDict
+
+    import yaml
+    from rl_zoo3 import utils as zoo_utils
+
+    record_path = pathlib.Path(record_path)
+    model = record_path.with_suffix(".zip")
+    for path in (record_path, model):
+        if not path.is_file():
+            raise FileNotFoundError(f"{path}: no such file (a finished escort_learning run has its .json and its .zip)")
+    record = json.loads(record_path.read_text())
+    env_id = "EscortEnv-v0"
+    algo = pathlib.Path(folder) / "ma2dbt"
+    algo.mkdir(parents=True, exist_ok=True)
+    run = algo / f"{env_id}_{zoo_utils.get_latest_run_id(str(algo), env_id) + 1}"
+    (run / env_id).mkdir(parents=True)
+    env_kwargs = dict(record["env_kwargs"])
+    if record["level"] != "full":
+        env_kwargs["level"] = record["level"]
+    config: dict[str, Any] = {"env_kwargs": env_kwargs, "n_envs": record["n_envs"], "n_timesteps": record["budget"]}
+    for key, value in record["hyperparams"].items():
+        config[key] = "dict(" + ", ".join(f"{k}={v!r}" for k, v in value.items()) + ")" if isinstance(value, dict) else value
+    config["policy"] = "MlpPolicy"
+    runs = record_path.parent.parent
+    export = ["python", "-m", "sb3_ma2dbt.benchmarks.escort_learning", "--runs", str(runs), "--levels", record["level"]]
+    export += ["--seeds", str(record["seed"]), "--export", str(folder)]
+    command = run_command(record, runs) + "\n" + " ".join(shlex.quote(a) for a in export)
+    write_atomic(run / env_id / "config.yml", yaml.dump(OrderedDict(sorted(config.items()))))
+    write_atomic(run / env_id / "command.txt", command + "\n")
+    write_atomic(run / env_id / "escort_learning.json", json.dumps(record, indent=1))
+    _save_loadable(model, record["hyperparams"], run / f"{env_id}.zip")
+    return run
+
+
+def _save_loadable(source: pathlib.Path, hyperparams: dict[str, Any], dest: pathlib.Path) -> None:
+    """Save the model of ``source`` at ``dest`` (atomically) with schedules that load in any process.
+
+    A run trained in a benchmark worker before the schedules moved to :mod:`sb3_ma2dbt.common.schedules` pickled
+    its linear schedule as ``__mp_main__.LinearSchedule``, which no other process can load (SB3 warns and drops
+    the learning rate). The schedules are rebuilt from the run's hyperparameters instead; the weights and every
+    other saved attribute stay as they were.
+
+    :param source: the run's zip
+    :param hyperparams: the run's hyperparameters (``lin_<x>`` strings as given)
+    :param dest: the exported zip
+    """
+    from stable_baselines3.common.utils import FloatSchedule
+
+    from sb3_ma2dbt import MA2DBT
+
+    settings = with_schedules(hyperparams)
+    custom: dict[str, Any] = {}
+    if callable(settings.get("learning_rate")):
+        custom.update(learning_rate=settings["learning_rate"], lr_schedule=FloatSchedule(settings["learning_rate"]))
+    if callable(settings.get("clip_range")):
+        custom["clip_range"] = FloatSchedule(settings["clip_range"])
+    model = MA2DBT.load(source, device="cpu", custom_objects=custom)
+    tmp = dest.with_name(f".{dest.stem}.partial-{os.getpid()}.zip")
+    try:
+        model.save(tmp)
+        os.replace(tmp, dest)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m sb3_ma2dbt.benchmarks.escort_learning",
@@ -620,6 +728,13 @@ def _parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--dagger-episodes", type=int, default=16, help="the clone's episodes per DAgger round")
     parser.add_argument("--note", default="", help="a paragraph about the runs, printed on the page")
+    parser.add_argument(
+        "--export",
+        metavar="FOLDER",
+        default=None,
+        help="copy the finished runs of --levels and --seeds into FOLDER in the RL Zoo's layout (ma2dbt/EscortEnv-v0_<n>/, "
+        "for python -m sb3_ma2dbt.evaluate -f FOLDER) and stop: no training, no page",
+    )
     return parser
 
 
@@ -637,6 +752,15 @@ def main(argv: list[str] | None = None) -> None:
         parser.error(str(error))
     env_kwargs = {"max_cycles": args.max_cycles}
     runs = pathlib.Path(args.runs)
+    if args.export is not None:
+        for level in args.levels:
+            for seed in args.seeds:
+                record = runs / level / f"seed_{seed}.json"
+                try:
+                    print(f"{record} -> {export_run(record, args.export)}")
+                except FileNotFoundError as error:
+                    parser.error(str(error))
+        return
     tasks = []
     for level in args.levels:
         for seed in args.seeds:

@@ -143,18 +143,18 @@ class RefuseForeignZips:
 TMP_MARK = ".tmp-"
 
 
-def write_atomic(path: pathlib.Path, text: str) -> None:
+def write_atomic(path: pathlib.Path, text: str | bytes) -> None:
     """Write a file so that readers see the old one or the whole new one, never a part.
 
     A failed write leaves the old file as it was and removes its partial copy.
 
     :param path: the file (its folder must exist)
-    :param text: its content
+    :param text: its content: text, or bytes (written as they are)
     """
     path = pathlib.Path(path)
     tmp = path.with_name(f".{path.name}{TMP_MARK}{os.getpid()}-{uuid.uuid4().hex[:8]}")
     try:
-        with open(tmp, "w") as f:
+        with open(tmp, "wb" if isinstance(text, bytes) else "w") as f:
             f.write(text)
             f.flush()
             os.fsync(f.fileno())
