@@ -1,0 +1,35 @@
+"""The agents shipped in ``trained_agents/`` (RL Zoo layout) load, stay small and play through ``evaluate``."""
+
+from __future__ import annotations
+
+import json
+import pathlib
+
+import pytest
+import yaml
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent / "trained_agents"
+AGENTS = sorted(p.parent for p in ROOT.glob("*/EscortEnv-v0_*/EscortEnv-v0.zip"))
+
+
+def test_the_table_one_agents_are_there_each_at_most_2_mb_with_its_command_and_config():
+    assert {p.parent.name for p in AGENTS} >= {"ma2dbt", "mappo"}
+    for run in AGENTS:
+        assert (run / "EscortEnv-v0.zip").stat().st_size <= 2 * 1024 * 1024, run
+        assert (run / "EscortEnv-v0" / "command.txt").read_text().startswith("python -m sb3_ma2dbt."), run
+        with open(run / "EscortEnv-v0" / "config.yml") as f:
+            config = dict(yaml.load(f, Loader=yaml.UnsafeLoader))
+        assert config["env_kwargs"] == {"max_cycles": 1000}, run  # the thesis' episode length, the full mission
+
+
+def test_evaluate_plays_every_shipped_agent(tmp_path):
+    pytest.importorskip("rl_zoo3")
+    from sb3_ma2dbt import evaluate
+
+    algos = sorted({p.parent.name for p in AGENTS})
+    out = tmp_path / "table"
+    argv = ["--env", "EscortEnv-v0", "--algo", *algos, "-f", str(ROOT), "-n", "1", "--env-kwargs", "max_cycles:15"]
+    evaluate.main([*argv, "--scripted", "-o", str(out)])
+    rows = json.loads(out.with_suffix(".json").read_text())["rows"]
+    assert [row["algo"] for row in rows] == [*algos, "scripted"]
+    assert all(row["env_kwargs"] == {"max_cycles": 15} for row in rows)

@@ -1,0 +1,19 @@
+!!python/object/apply:collections.OrderedDict
+- - - env_kwargs
+    - max_cycles: 1000
+  - - gamma
+    - 0.995
+  - - learning_rate
+    - lin_3e-4
+  - - n_envs
+    - 8
+  - - n_epochs
+    - 5
+  - - n_steps
+    - 128
+  - - n_timesteps
+    - 40000
+  - - policy
+    - MlpPolicy
+  - - policy_kwargs
+    - dict(value_norm=True)

@@ -1,0 +1,21 @@
+!!python/object/apply:collections.OrderedDict
+- - - batch_size
+    - 256
+  - - clip_range
+    - 0.2
+  - - env_kwargs
+    - max_cycles: 1000
+  - - learning_rate
+    - 0.001
+  - - n_envs
+    - 16
+  - - n_epochs
+    - 5
+  - - n_steps
+    - 64
+  - - n_timesteps
+    - 5000000.0
+  - - policy
+    - MlpPolicy
+  - - policy_kwargs
+    - dict(net_arch=dict(pi=[64, 64], vf=[64, 64]))
