@@ -31,7 +31,7 @@ benchmarks share.
 A zip saved by another algorithm than the one named, a file that is no model zip, a folder without the run,
 or a model whose spaces do not match the env is one line ``sb3-ma2dbt-evaluate: error: …`` and exit status 1.
 The table is printed and written as ``<output>.md``, ``<output>.csv`` and ``<output>.json`` (the JSON also
-keeps every episode's values, the seeds and the library versions).
+keeps every episode's values, the seeds and the library versions), each file atomically.
 
 Example::
 
@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import io
 import json
 import sys
 from collections.abc import Sequence
@@ -56,7 +57,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 
 from sb3_ma2dbt.common.evaluation import EpisodeResult, ModelActor, ScriptedActor, evaluate_actor, sample_std
 from sb3_ma2dbt.common.extras import missing_extra
-from sb3_ma2dbt.common.save_util import as_zip_path, saved_algorithm
+from sb3_ma2dbt.common.save_util import as_zip_path, saved_algorithm, write_atomic
 from sb3_ma2dbt.info import system_info
 
 try:
@@ -297,15 +298,16 @@ def write_tables(
     prefix = Path(prefix)
     prefix.parent.mkdir(parents=True, exist_ok=True)
     md, csv_path, json_path = (prefix.with_name(prefix.name + suffix) for suffix in (".md", ".csv", ".json"))
-    md.write_text(markdown_table(env_id, results, seeds, deterministic, threads))
+    write_atomic(md, markdown_table(env_id, results, seeds, deterministic, threads))
     columns = _columns(results)
-    with open(csv_path, "w", newline="") as f:
-        writer = csv.writer(f)
-        writer.writerow(["policy", "algo", "path", "episodes", *(f"{k}_{s}" for k in columns for s in ("mean", "std"))])
-        for result in results:
-            summary = result.summary()
-            stats = [summary[k][s] if k in summary else "" for k in columns for s in ("mean", "std")]
-            writer.writerow([result.label, result.algo, result.path or "", len(result.episodes), *stats])
+    table = io.StringIO(newline="")
+    writer = csv.writer(table)
+    writer.writerow(["policy", "algo", "path", "episodes", *(f"{k}_{s}" for k in columns for s in ("mean", "std"))])
+    for result in results:
+        summary = result.summary()
+        stats = [summary[k][s] if k in summary else "" for k in columns for s in ("mean", "std")]
+        writer.writerow([result.label, result.algo, result.path or "", len(result.episodes), *stats])
+    write_atomic(csv_path, table.getvalue().encode())
     document = {
         "env": env_id,
         "episodes": len(seeds),
@@ -326,7 +328,7 @@ def write_tables(
             for r in results
         ],
     }
-    json_path.write_text(json.dumps(document, indent=2, default=str) + "\n")
+    write_atomic(json_path, json.dumps(document, indent=2, default=str) + "\n")
     return [md, csv_path, json_path]
 
 
