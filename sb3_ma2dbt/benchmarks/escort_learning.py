@@ -575,6 +575,11 @@ def parse_hyperparams(items: list[str]) -> dict[str, Any]:
     return out
 
 
+def _dict_text(value: dict[str, Any]) -> str:
+    """``{"a": 1}`` → ``"dict(a=1)"``: a dict of literals as the command line and the RL Zoo's configs write it."""
+    return "dict(" + ", ".join(f"{k}={v!r}" for k, v in value.items()) + ")"
+
+
 def format_hyperparams(hyperparams: dict[str, Any]) -> list[str]:
     """The inverse of :func:`parse_hyperparams`: ``key:value`` items that parse back to ``hyperparams``.
 
@@ -584,7 +589,7 @@ def format_hyperparams(hyperparams: dict[str, Any]) -> list[str]:
     items = []
     for key, value in hyperparams.items():
         if isinstance(value, dict):
-            text = "dict(" + ", ".join(f"{k}={v!r}" for k, v in value.items()) + ")"
+            text = _dict_text(value)
         elif isinstance(value, str) and value.startswith("lin_"):
             text = value
         else:
@@ -649,7 +654,7 @@ def export_run(record_path: str | os.PathLike[str], folder: str | os.PathLike[st
         env_kwargs["level"] = record["level"]
     config: dict[str, Any] = {"env_kwargs": env_kwargs, "n_envs": record["n_envs"], "n_timesteps": record["budget"]}
     for key, value in record["hyperparams"].items():
-        config[key] = "dict(" + ", ".join(f"{k}={v!r}" for k, v in value.items()) + ")" if isinstance(value, dict) else value
+        config[key] = _dict_text(value) if isinstance(value, dict) else value  # as the zoo's configs write them
     config["policy"] = "MlpPolicy"
     runs = record_path.parent.parent
     export = ["python", "-m", "sb3_ma2dbt.benchmarks.escort_learning", "--runs", str(runs), "--levels", record["level"]]
