@@ -235,7 +235,7 @@ def behaviour_clone(
             index_t = th.as_tensor(index, device=device)
             batch_masks = None if masks is None else masks[index_t]
             # One teacher-forced pass (what evaluate_actions runs) gives the taken tokens' and every option's log π.
-            values, tokens, log_p = policy._teacher_forced(obs[index_t], actions[index_t], batch_masks)  # (B, n), (B, L)
+            values, tokens, log_p, _ = policy._teacher_forced(obs[index_t], actions[index_t], batch_masks)  # (B, n), (B, L)
             log_prob = th.gather(log_p, 2, tokens.unsqueeze(-1)).squeeze(-1)  # (B, L)
             nll = -log_prob.mean()
             value_loss = model._value_loss(returns[index_t], values)

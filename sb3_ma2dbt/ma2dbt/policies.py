@@ -33,6 +33,7 @@ from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
 from sb3_ma2dbt.common.fast_decode import FastDecision
+from sb3_ma2dbt.common.masked_softmax import masked_log_softmax
 from sb3_ma2dbt.common.team_policies import TeamPredict, team_spaces
 from sb3_ma2dbt.common.transformer import Decoder, Encoder, TransformerConfig
 from sb3_ma2dbt.common.value_norm import ValueNorm
@@ -40,7 +41,6 @@ from sb3_ma2dbt.common.value_norm import ValueNorm
 __all__ = ["DECISION_ORDERS", "MlpPolicy", "TeamTransformerPolicy"]
 
 DECISION_ORDERS = ("agent", "action")
-_MASKED_LOGIT = -1e8  # exp() underflows to exactly 0 in float32, and 0 · (−1e8) stays finite in the entropy
 
 
 class TeamTransformerPolicy(TeamPredict, ActorCriticPolicy):
@@ -170,6 +170,8 @@ class TeamTransformerPolicy(TeamPredict, ActorCriticPolicy):
             self.register_buffer(name, th.as_tensor(np.asarray(value)), persistent=False)
         # (first, last + 1) head rows of each token's sub-action type
         self._tok_slices = [(int(type_offset[j]), int(type_offset[j] + type_sizes[j])) for j in tok_type]
+        # one token type filling the head (the product view, or a single sub-action): no gather of head columns
+        self._head_is_token_layout = len(type_sizes) == 1
 
     def _build(self, lr_schedule: Schedule) -> None:
         self._token_tables()
@@ -263,9 +265,13 @@ class TeamTransformerPolicy(TeamPredict, ActorCriticPolicy):
         if self.split_actions:
             padded = th.cat([flat, th.zeros(batch, 1, dtype=th.bool, device=flat.device)], dim=1)
             return padded[:, self.mask_index] & valid  # (B, L, m_max)
+        # A product option is allowed when each of its sub-actions is: the outer product of the sub-action masks,
+        # the first sub-action most significant (as ``digits``), built one factor at a time.
         sub = flat.reshape(batch, self.n_agents, -1)  # (B, n, sum m)
-        idx = (self.sub_offset + self.digits).reshape(-1)  # (K * d,)
-        return sub[:, :, idx].reshape(batch, self.n_agents, self.m_max, -1).all(dim=-1)  # (B, n, K)
+        valid = sub[:, :, : self.nvec_agent[0]]
+        for lo, m in zip(self.sub_offset[1:].tolist(), self.nvec_agent[1:]):
+            valid = (valid.unsqueeze(-1) & sub[:, :, None, lo : lo + m]).reshape(batch, self.n_agents, -1)
+        return valid  # (B, n, K)
 
     def actions_to_tokens(self, actions: th.Tensor) -> th.Tensor:
         """Flat env actions ``(B, n * d)`` (agent-major) → token choices ``(B, L)`` in decision order."""
@@ -283,17 +289,19 @@ class TeamTransformerPolicy(TeamPredict, ActorCriticPolicy):
             return actions
         return self.digits[tokens].reshape(tokens.shape[0], -1)
 
-    def _masked_logits(self, h: th.Tensor, valid: th.Tensor) -> th.Tensor:
-        """Logits ``(B, L, m_max)`` of every token from decoder outputs ``(B, L, d_model)``."""
+    def _token_logits(self, h: th.Tensor) -> th.Tensor:
+        """Logits ``(B, L, m_max)`` of every token from decoder outputs ``(B, L, d_model)`` (padding: any value)."""
         logits = self.action_head(h)  # (B, L, n_options)
-        logits = th.gather(logits, 2, self.tok_col_index.unsqueeze(0).expand(h.shape[0], -1, -1))  # (B, L, m_max)
-        return logits.masked_fill(~valid, _MASKED_LOGIT)
+        if self._head_is_token_layout:  # the product view: the head's columns are already every token's options
+            return logits
+        return th.gather(logits, 2, self.tok_col_index.unsqueeze(0).expand(h.shape[0], -1, -1))  # (B, L, m_max)
 
     # ------------------------------------------------------------------ the two paths
     def _teacher_forced(
         self, obs: th.Tensor, actions: th.Tensor, action_masks: th.Tensor | None
-    ) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
-        """One teacher-forced pass: values ``(B, n)``, tokens ``(B, L)``, masked log π of every option ``(B, L, m_max)``."""
+    ) -> tuple[th.Tensor, th.Tensor, th.Tensor, th.Tensor]:
+        """One teacher-forced pass: values ``(B, n)``, tokens ``(B, L)``, and the masked log π and π of every option
+        ``(B, L, m_max)`` (π exactly 0 on masked options and padding)."""
         batch = obs.shape[0]
         rep, values = self.encode(obs)
         tokens = self.actions_to_tokens(actions)  # (B, L)
@@ -302,8 +310,8 @@ class TeamTransformerPolicy(TeamPredict, ActorCriticPolicy):
         prev = th.cat([start, gid[:, :-1]], dim=1)  # shift right: token t sees the option chosen at t-1
         x = self.option_embed(prev) + self.token_pos_embed + self.rep_proj(rep)[:, self.tok_agent]  # (B, L, d_model)
         h = self.decoder(x, rep, self._token_memory(rep))  # (B, L, d_model)
-        logits = self._masked_logits(h, self.token_masks(action_masks, batch))
-        return values, tokens, F.log_softmax(logits, dim=-1)  # (B, L, m_max)
+        log_p, probs = masked_log_softmax(self._token_logits(h), self.token_masks(action_masks, batch))
+        return values, tokens, log_p, probs  # (B, n), (B, L), (B, L, m_max), (B, L, m_max)
 
     def evaluate_actions(  # type: ignore[override]
         self, obs: th.Tensor, actions: th.Tensor, action_masks: th.Tensor | None = None
@@ -316,9 +324,9 @@ class TeamTransformerPolicy(TeamPredict, ActorCriticPolicy):
         :return: values ``(B, n)`` (standardised with ``value_norm``), log_prob ``(B, L)``, entropy ``(B, L)``
             (decision order)
         """
-        values, tokens, log_p = self._teacher_forced(obs, actions, action_masks)
+        values, tokens, log_p, probs = self._teacher_forced(obs, actions, action_masks)
         log_prob = th.gather(log_p, 2, tokens.unsqueeze(-1)).squeeze(-1)
-        entropy = -(log_p.exp() * log_p).sum(-1)
+        entropy = -(probs * log_p).sum(-1)  # masked options: 0 · (−1e8) = 0
         return values, log_prob, entropy
 
     @th.no_grad()
@@ -332,9 +340,8 @@ class TeamTransformerPolicy(TeamPredict, ActorCriticPolicy):
         :param action_masks: ``(B, n * sum(nvec_agent))`` or None
         :return: values ``(B, n)``, tokens ``(B, L)``, probabilities ``(B, L, m_max)`` (0 on masked options)
         """
-        values, tokens, log_p = self._teacher_forced(obs, actions, action_masks)
-        probs = log_p.exp()
-        return self.denormalize_values(values), tokens, probs * self.token_masks(action_masks, obs.shape[0])
+        values, tokens, _, probs = self._teacher_forced(obs, actions, action_masks)
+        return self.denormalize_values(values), tokens, probs
 
     @th.no_grad()
     def sample(
@@ -370,11 +377,8 @@ class TeamTransformerPolicy(TeamPredict, ActorCriticPolicy):
         # Everything that does not depend on the choices is prepared once per decision, so that one token
         # costs one decoder step and a handful of small ops (the rollout is the hot loop).
         pos_t = pos.unsqueeze(2).unbind(1)  # L views (B, 1, d_model)
-        if action_masks is None:
-            penalty_t: list[th.Tensor | None] = [None] * self.n_tokens
-        else:
-            penalty = (~self.token_masks(action_masks, batch)).float() * _MASKED_LOGIT  # (B, L, m_max)
-            penalty_t = [p[:, : hi - lo] for p, (lo, hi) in zip(penalty.unbind(1), self._tok_slices)]
+        valid = self.token_masks(action_masks, batch)  # (B, L, m_max)
+        valid_t = [v[:, : hi - lo] for v, (lo, hi) in zip(valid.unbind(1), self._tok_slices)]
         weight, bias = self.action_head.weight, self.action_head.bias
         heads = [(weight[lo:hi], bias[lo:hi], lo) for lo, hi in self._tok_slices]
         emb = self.option_embed.weight
@@ -387,11 +391,8 @@ class TeamTransformerPolicy(TeamPredict, ActorCriticPolicy):
                 inputs[:, t : t + 1] = x
                 h = self.decoder(inputs[:, : t + 1], rep, token_memory)[:, t]  # (B, d_model)
             w, b, lo = heads[t]
-            logits = F.linear(h, w, b)  # (B, m_t)
-            if penalty_t[t] is not None:
-                logits = logits + penalty_t[t]
-            log_p = F.log_softmax(logits, dim=-1)
-            choice = log_p.argmax(-1, keepdim=True) if deterministic else th.multinomial(log_p.exp(), 1)  # (B, 1)
+            log_p, probs = masked_log_softmax(F.linear(h, w, b), valid_t[t])  # (B, m_t) each
+            choice = log_p.argmax(-1, keepdim=True) if deterministic else th.multinomial(probs, 1)  # (B, 1)
             choices.append(choice)
             log_probs.append(log_p.gather(1, choice))
             if t + 1 < self.n_tokens:
