@@ -1,6 +1,7 @@
 """The escort learning-curve benchmark: a tiny run end to end, resuming, the page, the hyperparameter parser."""
 
 import json
+import shlex
 import warnings
 
 import numpy as np
@@ -197,7 +198,6 @@ def _pickle_the_schedule_as_a_benchmark_worker_did(path):
 def test_a_finished_run_exports_to_the_zoo_layout_that_evaluate_reads(tmp_path):
     """``--export``: the run's zip and a config in ``<folder>/ma2dbt/EscortEnv-v0_<n>/``; its command trains nothing
     new (the same settings); ``python -m sb3_ma2dbt.evaluate --algo ma2dbt -f <folder>`` plays it on its env."""
-    import shlex
 
     import yaml
 
@@ -257,3 +257,38 @@ def test_a_finished_run_exports_to_the_zoo_layout_that_evaluate_reads(tmp_path):
     table = json.loads((tmp_path / "ev.json").read_text())
     (row,) = table["rows"]
     assert row["env_kwargs"] == {"max_cycles": 30, "level": "recon"}
+
+
+def test_env_kwargs_reach_training_evaluation_the_record_and_the_command(tmp_path):
+    runs, out = tmp_path / "runs", tmp_path / "page.md"
+    argv = [*TINY, "--seeds", "0", "--workers", "1", "--runs", str(runs), "--out", str(out)]
+    argv += ["--env-kwargs", "reward_loss:0.5"]
+    argv += ["--hyperparams", "n_steps:64", "batch_size:64", "policy_kwargs:dict(d_model=16)"]
+    bench.main(argv)
+    record = json.loads((runs / "recon" / "seed_0.json").read_text())
+    assert record["env_kwargs"] == {"max_cycles": 40, "reward_loss": 0.5}
+    assert "--env-kwargs reward_loss:0.5" in bench.run_command(record, runs)
+    assert "'reward_loss': 0.5" in out.read_text()
+    stamp = (runs / "recon" / "seed_0.json").stat().st_mtime_ns
+    bench.main([*shlex.split(bench.run_command(record, runs))[3:], "--out", str(out)])  # same settings: kept
+    assert (runs / "recon" / "seed_0.json").stat().st_mtime_ns == stamp
+    # the references play the given env: the same scripted episodes, the recon reward weighted 0 instead of 1
+    plain = bench.evaluate_scripted("recon", 2, {"max_cycles": 300})
+    unrewarded = bench.evaluate_scripted("recon", 2, {"max_cycles": 300, "reward_recon": 0.0})
+    assert plain["located_radars"] == unrewarded["located_radars"] and sum(plain["located_radars"]) > 0
+    assert np.allclose(np.subtract(plain["return"], unrewarded["return"]), plain["located_radars"], atol=1e-3)
+
+
+@pytest.mark.parametrize(
+    ("items", "message"),
+    [
+        (["reward_lss:1"], "reward_lss"),
+        (["level:'jam3'"], "--levels"),
+        (["max_cycles:10"], "--max-cycles"),
+        (["reward_loss"], "key:value"),
+    ],
+)
+def test_bad_env_kwargs_are_one_error_before_anything_trains(tmp_path, capsys, items, message):
+    with pytest.raises(SystemExit):
+        bench.main([*TINY, "--runs", str(tmp_path / "runs"), "--env-kwargs", *items])
+    assert message in capsys.readouterr().err and not (tmp_path / "runs").exists()

@@ -575,6 +575,27 @@ def parse_hyperparams(items: list[str]) -> dict[str, Any]:
     return out
 
 
+def check_env_kwargs(env_kwargs: dict[str, Any]) -> dict[str, Any]:
+    """The ``--env-kwargs``, checked before anything trains: each must be an :class:`envs.escort.EscortEnv`
+    argument, and ``level`` / ``max_cycles`` have their own options.
+
+    :param env_kwargs: parsed ``key:value`` items
+    :return: the same dict
+    :raises ValueError: naming the offending key, or the env's complaint about the values
+    """
+    for key in ("level", "max_cycles"):
+        if key in env_kwargs:
+            option = "--levels" if key == "level" else "--max-cycles"
+            raise ValueError(f"--env-kwargs: give {key!r} with {option}")
+    from envs.escort import EscortEnv
+
+    try:
+        EscortEnv(**env_kwargs).close()
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"--env-kwargs: {error}") from None
+    return env_kwargs
+
+
 def _dict_text(value: dict[str, Any]) -> str:
     """``{"a": 1}`` → ``"dict(a=1)"``: a dict of literals as the command line and the RL Zoo's configs write it."""
     return "dict(" + ", ".join(f"{k}={v!r}" for k, v in value.items()) + ")"
@@ -609,6 +630,9 @@ def run_command(record: dict[str, Any], runs: str | os.PathLike[str]) -> str:
     args += ["--seeds", str(record["seed"]), "--budget", str(record["budget"]), "--eval-every", str(record["eval_every"])]
     args += ["--eval-episodes", str(record["eval_episodes"]), "--n-envs", str(record["n_envs"])]
     args += ["--max-cycles", str(record["env_kwargs"]["max_cycles"]), "--runs", str(runs)]
+    extra = {k: v for k, v in record["env_kwargs"].items() if k != "max_cycles"}
+    if extra:
+        args += ["--env-kwargs", *format_hyperparams(extra)]
     if record["hyperparams"]:
         args += ["--hyperparams", *format_hyperparams(record["hyperparams"])]
     warm = record.get("warm_start")
@@ -713,6 +737,13 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--n-envs", type=int, default=8, help="training envs per run")
     parser.add_argument("--max-cycles", type=int, default=1000, help="episode length (the thesis' 1000)")
     parser.add_argument("--hyperparams", nargs="*", default=[], help="MA2DBT arguments key:value (python literals)")
+    parser.add_argument(
+        "--env-kwargs",
+        nargs="*",
+        default=[],
+        help="further EscortEnv arguments key:value (python literals), e.g. reward_loss:0.5; for training, the "
+        "evaluations and the reference policies alike (level: --levels, max_cycles: --max-cycles)",
+    )
     parser.add_argument("--workers", type=int, default=2, help="runs at once (one process and one thread each)")
     parser.add_argument("--runs", default="logs/escort_learning", help="folder of the finished runs (resumable)")
     parser.add_argument("--out", default=str(DEFAULT_OUT), help="the page (PNGs and the raw JSON beside it)")
@@ -753,9 +784,9 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     try:
         hyperparams = parse_hyperparams(args.hyperparams)
+        env_kwargs = {"max_cycles": args.max_cycles, **check_env_kwargs(parse_hyperparams(args.env_kwargs))}
     except ValueError as error:
         parser.error(str(error))
-    env_kwargs = {"max_cycles": args.max_cycles}
     runs = pathlib.Path(args.runs)
     if args.export is not None:
         for level in args.levels:
