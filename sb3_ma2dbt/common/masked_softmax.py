@@ -5,8 +5,9 @@ A masked option carries the logit ``MASKED_LOGIT`` (−1e8), so that its probabi
 entries, and on CPU ``exp`` of an argument below about −87 (where float32 underflows) leaves the vectorised
 kernel: it measured 7-10× slower per element than ``exp`` of an ordinary argument (PyTorch 2.13, one thread;
 ``docs/performance.md``). With MAT's product view (3,780 options per escort UAV, most of them masked) that
-slow path was a third of the update. :func:`masked_log_softmax` exponentiates only arguments in ``[−87, 0]``
-and multiplies the masked ones out, so every probability is the same as ``softmax`` gives (masked: exactly 0).
+slow path took 16% of a profiled training run. :func:`masked_log_softmax` exponentiates only arguments in
+``[−87, 0]`` and sets the masked probabilities to 0 afterwards, so every probability is the one ``softmax``
+gives (masked: exactly 0).
 """
 
 from __future__ import annotations
