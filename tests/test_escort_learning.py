@@ -292,3 +292,89 @@ def test_bad_env_kwargs_are_one_error_before_anything_trains(tmp_path, capsys, i
     with pytest.raises(SystemExit):
         bench.main([*TINY, "--runs", str(tmp_path / "runs"), "--env-kwargs", *items])
     assert message in capsys.readouterr().err and not (tmp_path / "runs").exists()
+
+
+VALIDATED_TASK = {
+    "level": "recon",
+    "seed": 0,
+    "budget": 384,
+    "eval_every": 128,
+    "eval_episodes": 2,
+    "n_envs": 2,
+    "hyperparams": {"n_steps": 64, "batch_size": 64, "learning_rate": 3e-3, "policy_kwargs": {"d_model": 16}},
+    "env_kwargs": {"max_cycles": 40},
+}
+
+
+def test_best_point_is_the_first_best_validation_score():
+    curve = [{"validation": {"success": v, "completion": 1 - v}} for v in (0.1, 0.5, 0.3, 0.5, 0.2)]
+    assert bench.best_point(curve, "recon") == 1  # two 0.5s: the earlier one, as the zoo's best_model
+    assert bench.best_point(curve, "full") == 0  # full's goal metric is completion
+    assert bench.VALIDATION_SEED >= bench.EVAL_SEED + 1_000_000  # beyond every evaluation seed
+
+
+def test_validation_keeps_the_best_point_without_changing_training(tmp_path, monkeypatch):
+    """The validation episodes choose a checkpoint and leave the run's trajectory as it was; the kept zip is the
+    chosen point's policy (its held-out evaluation repeats that point's curve row)."""
+    from sb3_ma2dbt import MA2DBT
+
+    # at 40 cycles no recon episode succeeds, so choose on the return, which varies from point to point
+    monkeypatch.setitem(bench.GOALS, "recon", ("return", 0.8, 300_000))
+    plain = bench.train_run({**VALIDATED_TASK, "path": str(tmp_path / "plain" / "recon" / "seed_0.json")})
+    path = tmp_path / "validated" / "recon" / "seed_0.json"
+    bench._run_and_store({**VALIDATED_TASK, "validation_episodes": 3, "path": str(path)})
+    record = json.loads(path.read_text())
+    for ours, theirs in zip(record["curve"], plain["curve"], strict=True):
+        assert ours["sampled"] == theirs["sampled"] and ours["deterministic"] == theirs["deterministic"]
+    scores = [row["validation"]["return"] for row in record["curve"]]
+    assert len(set(scores)) > 1, "the validation scores should differ between points for this test to choose"
+    chosen = record["best"]["point"]
+    assert scores[chosen] == max(scores) and scores.index(max(scores)) == chosen
+    best = MA2DBT.load(record["best"]["zip"], device="cpu")
+    assert best.num_timesteps == record["curve"][chosen]["team_steps"] == record["best"]["team_steps"]
+    th.manual_seed(bench.EVAL_SEED)
+    again = bench.evaluate(best, "recon", 2, {"max_cycles": 40})
+    assert {key: float(np.mean(v)) for key, v in again.items()} == record["curve"][chosen]["sampled"]
+    assert "--validation-episodes 3" in bench.run_command(record, tmp_path / "validated")
+
+
+def test_a_run_stopped_before_its_best_copy_makes_it_on_resume(tmp_path, monkeypatch):
+    """Stopped between the record that names a point best and that point's copy: the resumed run copies it."""
+    from sb3_ma2dbt import MA2DBT
+
+    monkeypatch.setitem(bench.GOALS, "recon", ("return", 0.8, 300_000))
+    monkeypatch.setattr(bench, "best_point", lambda curve, level: len(curve) - 1 if len(curve) <= 2 else 1)
+    path = tmp_path / "recon" / "seed_0.json"
+    task = {**VALIDATED_TASK, "validation_episodes": 2, "path": str(path)}
+    copy, copies = bench._copy_whole, []
+
+    def stopped(source, dest):
+        copies.append(1)
+        if len(copies) == 2:  # the point at 128 is best, its record is written, its copy is not
+            raise KeyboardInterrupt
+        copy(source, dest)
+
+    monkeypatch.setattr(bench, "_copy_whole", stopped)
+    with pytest.raises(KeyboardInterrupt):
+        bench.train_run(task)
+    best_zip = path.with_name("seed_0_best.zip")
+    assert MA2DBT.load(best_zip, device="cpu").num_timesteps == 0  # still the copy of the point before
+    monkeypatch.setattr(bench, "_copy_whole", copy)
+    bench._run_and_store(task)
+    record = json.loads(path.read_text())
+    assert record["resumed_at"] == [128] and record["best"]["team_steps"] == 128
+    assert MA2DBT.load(best_zip, device="cpu").num_timesteps == 128
+    assert not list(tmp_path.rglob(".*partial*"))
+
+
+def test_the_page_reports_the_validated_choice_beside_the_final_policy(tmp_path):
+    runs, out = tmp_path / "runs", tmp_path / "page.md"
+    argv = [*TINY, "--seeds", "0", "1", "--workers", "1", "--runs", str(runs), "--out", str(out)]
+    argv += ["--validation-episodes", "2", "--hyperparams", "n_steps:64", "batch_size:64", "policy_kwargs:dict(d_model=16)"]
+    bench.main(argv)
+    page = out.read_text()
+    table = [line for line in page.splitlines() if line.startswith("|")]
+    assert any(line.startswith("| MA2DBT, sampled, best on validation | 0k/0k |") for line in table)
+    assert "Best checkpoint per seed, chosen on 2 validation episodes (seeds 3,000,000 + j" in page
+    assert "Measured (the best checkpoint on validation seeds, held-out evaluation)" in page
+    assert (runs / "recon" / "seed_1_best.zip").is_file()

@@ -18,6 +18,14 @@ to ``<runs>/<level>/seed_<s>_train/progress.csv``. The page (``docs/results/esco
 level and the raw curves (``docs/results/escort_learning.json``) are rendered from those files
 (``--render-only`` re-renders them).
 
+With ``--validation-episodes V``, every evaluation point also plays V episodes on *validation* seeds
+``3_000_000 + j`` (disjoint from the training and the evaluation seeds), and the run keeps the point whose sampled
+policy scores best there on the level's goal metric as ``<runs>/<level>/seed_<s>_best.zip``: the RL Zoo's
+``best_model``, chosen without looking at the evaluation seeds. The page then reports, beside the final policy,
+the chosen point's held-out evaluation (already on the curve), which is an unbiased estimate of the chosen
+policy's score because the choice never saw those seeds. The validation episodes run in their own preserved
+random state, so they do not change training: a run with them follows the same trajectory as one without.
+
 Goals (issue 14, ≥ 3 seeds, held-out seeds): recon success ≥ 0.8 within 300k team-steps; jam3 and jam6
 completion ≥ 80% of the scripted policy's; full completion ≥ 0.35 (the thesis' MA2DBT) at ≤ 2M team-steps.
 """
@@ -46,6 +54,8 @@ from sb3_ma2dbt.common.schedules import LinearSchedule
 LEVELS = ("recon", "jam3", "jam6", "full")
 #: First evaluation seed; training seeds are ``seed * 1000 + i`` (i < n_envs ≤ 1000), far below it.
 EVAL_SEED = 1_000_000
+#: First validation seed (``--validation-episodes``): beyond the evaluation seeds and the trained agents' 2,000,000.
+VALIDATION_SEED = 3_000_000
 #: Every metric recorded (``EscortEnv.episode_metrics()`` keys, plus the return), with its column name.
 METRICS = {
     "success": "success",
@@ -79,23 +89,29 @@ DEFAULT_OUT = pathlib.Path("docs/results/escort_learning.md")
 
 # ---------------------------------------------------------------------------------------------- evaluation
 def evaluate(
-    policy: Any, level: str, episodes: int, env_kwargs: dict[str, Any] | None = None, deterministic: bool = False
+    policy: Any,
+    level: str,
+    episodes: int,
+    env_kwargs: dict[str, Any] | None = None,
+    deterministic: bool = False,
+    first_seed: int = EVAL_SEED,
 ) -> dict[str, list[float]]:
-    """Play one episode on each evaluation layout ``EVAL_SEED + j`` at once, with action masks.
+    """Play one episode on each evaluation layout ``first_seed + j`` at once, with action masks.
 
     :param policy: a model, or ``"random"`` for the uniform policy among the allowed options
     :param level: the escort level
     :param episodes: episodes (one copy each)
     :param env_kwargs: further :class:`envs.escort.EscortEnv` arguments
     :param deterministic: the model's most likely option per token instead of sampling
+    :param first_seed: the first layout's seed (:data:`EVAL_SEED`, or :data:`VALIDATION_SEED` to choose a checkpoint)
     :return: metric → one value per episode (seed order)
     """
     from envs.escort import EscortVecEnv
     from sb3_ma2dbt.common.evaluation import evaluate_batch, model_batch_act, random_batch_act
 
-    venv = EscortVecEnv(episodes, seed=EVAL_SEED, level=level, **(env_kwargs or {}))
+    venv = EscortVecEnv(episodes, seed=first_seed, level=level, **(env_kwargs or {}))
     if policy == "random":
-        act = random_batch_act(venv.nvec_agent, venv.n_agents, seed=EVAL_SEED)
+        act = random_batch_act(venv.nvec_agent, venv.n_agents, seed=first_seed)
     else:
         act = model_batch_act(policy, deterministic)
     results = evaluate_batch(act, venv)
@@ -143,8 +159,8 @@ def train_run(task: dict[str, Any]) -> dict[str, Any]:
     """Train one (level, seed) run with evaluations along the way (a worker process).
 
     :param task: ``level``, ``seed``, ``budget``, ``eval_every``, ``eval_episodes``, ``n_envs``, ``hyperparams``,
-        ``env_kwargs``
-    :return: the run's record: its settings and one curve row per evaluation
+        ``env_kwargs``, optionally ``validation_episodes`` (keep the best point on the validation seeds)
+    :return: the run's record: its settings, one curve row per evaluation and, with validation, the chosen point
     """
     import torch as th
     from stable_baselines3.common.callbacks import BaseCallback
@@ -157,6 +173,8 @@ def train_run(task: dict[str, Any]) -> dict[str, Any]:
 
     th.set_num_threads(1)
     level, seed, episodes = task["level"], int(task["seed"]), int(task["eval_episodes"])
+    validation = int(task.get("validation_episodes", 0))
+    assert episodes <= VALIDATION_SEED - EVAL_SEED, "evaluation and validation seeds must not overlap"
     env_kwargs = dict(task["env_kwargs"])
     assert seed * 1000 + task["n_envs"] < EVAL_SEED, "training seeds must stay below the evaluation seeds"
     venv = VecMonitor(EscortVecEnv(task["n_envs"], seed=seed * 1000, level=level, **env_kwargs))
@@ -176,6 +194,9 @@ def train_run(task: dict[str, Any]) -> dict[str, Any]:
             curve, resumed_at, elapsed = saved["curve"], [*saved.get("resumed_at", []), model.num_timesteps], saved["train_s"]
             saved_warm_start = saved.get("warm_start_result", {})
             print(f"[{level} seed {seed}] resuming at {model.num_timesteps:,} team-steps", flush=True)
+            if validation and best_point(curve, level) == len(curve) - 1:
+                # stopped after the record named this point best but maybe before its copy: make the copy now
+                _copy_whole(checkpoint, _best_path(run_path))
     warm_start: dict[str, Any] = {}
     if not curve:
         model = MA2DBT("MlpPolicy", venv, seed=seed, device="cpu", **with_schedules(task["hyperparams"]))
@@ -197,14 +218,24 @@ def train_run(task: dict[str, Any]) -> dict[str, Any]:
                 th.manual_seed(EVAL_SEED)
                 values = evaluate(model, level, episodes, env_kwargs, deterministic)
             row[mode] = {key: float(np.mean(v)) for key, v in values.items()}
+        if validation:
+            with preserved_rng():
+                th.manual_seed(VALIDATION_SEED)
+                values = evaluate(model, level, validation, env_kwargs, False, first_seed=VALIDATION_SEED)
+            row["validation"] = {key: float(np.mean(v)) for key, v in values.items()}
         curve.append(row)
         shown = ", ".join(f"{key} {row['sampled'][key]:.2f}" for key in COLUMNS[level])
+        if validation:
+            key = GOALS[level][0]
+            shown += f"; validation {key} {row['validation'][key]:.2f}"
         print(f"[{level} seed {seed}] {row['team_steps']:,} team-steps, {row['wall_s']:.0f} s: {shown}", flush=True)
         # The checkpoint, then the curve that names it: a run stopped here resumes from this point.
         _save_whole(model, checkpoint)
         progress = {**task, "curve": curve, "resumed_at": resumed_at, "train_s": time.perf_counter() - start}
         progress["warm_start_result"] = warm_start or saved_warm_start
         write_atomic(partial_record, json.dumps(progress, indent=1))
+        if validation and best_point(curve, level) == len(curve) - 1:
+            _copy_whole(checkpoint, _best_path(run_path))
 
     class Every(BaseCallback):
         def _on_step(self) -> bool:
@@ -219,7 +250,40 @@ def train_run(task: dict[str, Any]) -> dict[str, Any]:
         point()
     _save_whole(model, run_path.with_suffix(".zip"))  # the final policy, before the JSON that marks the run done
     record = {**task, "curve": curve, "train_s": time.perf_counter() - start, "train_log": str(train_log / "progress.csv")}
+    if validation:
+        chosen = best_point(curve, level)
+        record["best"] = {"point": chosen, "team_steps": curve[chosen]["team_steps"], "zip": str(_best_path(run_path))}
     return {**record, "resumed_at": resumed_at, "warm_start_result": warm_start or saved_warm_start}
+
+
+def best_point(curve: list[dict[str, Any]], level: str) -> int:
+    """The evaluation point to keep: the best validation score of the level's goal metric (sampled policy), the
+    earliest of equal ones (the RL Zoo's ``best_model`` replaces only on a strict improvement).
+
+    :param curve: the run's curve rows, each with ``validation``
+    :param level: the level (its goal metric)
+    :return: the row's index
+    """
+    key = GOALS[level][0]
+    return int(np.argmax([row["validation"][key] for row in curve]))  # argmax: the first of equal maxima
+
+
+def _best_path(run_path: pathlib.Path) -> pathlib.Path:
+    """The best checkpoint of a run with validation: ``seed_<s>_best.zip`` beside its record."""
+    return run_path.with_name(f"{run_path.stem}_best.zip")
+
+
+def _copy_whole(source: pathlib.Path, dest: pathlib.Path) -> None:
+    """Copy a file whole or not at all (a partial copy, then a rename).
+
+    :param source: the file
+    :param dest: where it goes
+    """
+    import shutil
+
+    partial = dest.with_name(f".{dest.stem}.partial{dest.suffix}")
+    shutil.copyfile(source, partial)
+    os.replace(partial, dest)
 
 
 def _save_whole(model: Any, path: pathlib.Path) -> None:
@@ -402,7 +466,24 @@ def _cell(values: list[float] | np.ndarray) -> str:
     return f"{mean:.2f} ± {half:.2f}" if np.isfinite(half) else f"{mean:.2f}"
 
 
-def _goal_line(level: str, finals: dict[str, list[float]], refs: dict[str, dict[str, list[float]]], budget: int) -> str:
+def _goal_line(
+    level: str,
+    finals: dict[str, list[float]],
+    refs: dict[str, dict[str, list[float]]],
+    budget: int,
+    measured_what: str = "sampled policy",
+    at: str = "at",
+) -> str:
+    """The goal's verdict sentence for one set of per-seed values.
+
+    :param level: the level
+    :param finals: metric → one value per seed
+    :param refs: ``random`` / ``scripted`` evaluations (the relative goals)
+    :param budget: the team-steps the values were reached at (or within)
+    :param measured_what: what the values are, in words
+    :param at: ``"at"`` (the values are at ``budget``) or ``"within"`` (chosen points up to it)
+    :return: the sentence
+    """
     key, target, goal_budget = GOALS[level]
     mean, half = t_interval(finals[key])
     if target is None:
@@ -420,8 +501,42 @@ def _goal_line(level: str, finals: dict[str, list[float]], refs: dict[str, dict[
     else:
         verdict = f"not decided: the interval [{mean - half:.2f}, {mean + half:.2f}] contains the goal"
     spread = f" ± {half:.2f}" if np.isfinite(half) else " (one seed: no interval)"
-    measured = f"Measured (sampled policy) {mean:.2f}{spread} at {budget:,}"
+    measured = f"Measured ({measured_what}) {mean:.2f}{spread} {at} {budget:,}"
     return f"Goal: {what} within {goal_budget:,} team-steps{budget_note}. {measured}: {verdict}."
+
+
+def _best_text(
+    level: str, runs: list[dict[str, Any]], refs: dict[str, dict[str, list[float]]], budget: int
+) -> tuple[str, str, str]:
+    """The page's row for the checkpoints chosen on the validation seeds, and their goal sentence.
+
+    :param level: the level
+    :param runs: its finished runs (every curve row with ``validation``)
+    :param refs: ``random`` / ``scripted`` evaluations
+    :param budget: the runs' budget (every chosen point is within it)
+    :return: a table row, a paragraph and the goal sentence
+    """
+    goal_key = GOALS[level][0]
+    chosen = [best_point(r["curve"], level) for r in runs]
+    held = {key: [r["curve"][i]["sampled"][key] for r, i in zip(runs, chosen)] for key in METRICS}
+    cells = [_cell(held[key]) for key in COLUMNS[level]]
+    steps = "/".join(f"{r['curve'][i]['team_steps'] // 1000}k" for r, i in zip(runs, chosen))
+    rows = [(r["seed"], r["curve"][i]) for r, i in zip(runs, chosen)]
+    per_seed = "; ".join(
+        f"seed {seed}: {row['team_steps']:,} team-steps, validation {row['validation'][goal_key]:.2f}, "
+        f"held-out {row['sampled'][goal_key]:.2f}"
+        for seed, row in rows
+    )
+    episodes = runs[0]["validation_episodes"]
+    paragraph = (
+        f"Best checkpoint per seed, chosen on {episodes} validation episodes (seeds {VALIDATION_SEED:,} + j, disjoint "
+        f"from the training and the evaluation seeds) by the sampled policy's {METRICS[goal_key]}, the first of equal "
+        f"scores; its held-out numbers are the curve's evaluation at that point, which the choice never saw "
+        f"(`seed_<s>_best.zip` in the runs folder): {per_seed}."
+    )
+    row = f"| MA2DBT, sampled, best on validation | {steps} | " + " | ".join(cells) + " |"
+    goal = _goal_line(level, held, refs, budget, "the best checkpoint on validation seeds, held-out evaluation", "within")
+    return row, paragraph, goal
 
 
 def _warm_start_text(runs: list[dict[str, Any]]) -> str:
@@ -535,14 +650,22 @@ def render(
         per_seed = ", ".join(
             f"seed {r['seed']}: {v[-1]:.2f} (peak {v.max():.2f} at {steps[int(v.argmax())]:,})" for r, v in zip(runs, values)
         )
+        goals = [_goal_line(level, finals, refs[level], budget)]
+        best_paragraph = []
+        if all("validation" in row for r in runs for row in r["curve"]):
+            best_row, best_sentence, best_goal = _best_text(level, runs, refs[level], budget)
+            lines.insert(len(lines) - 2, best_row)  # in the table, before the random and scripted rows
+            best_paragraph = [best_sentence, ""]
+            goals.append(best_goal)
         lines += ["", f"Per seed, {METRICS[goal_key]} of the sampled policy at the end of training: {per_seed}.", ""]
-        goal = _goal_line(level, finals, refs[level], budget)
-        if any(r.get("warm_start") for r in runs):
-            goal += (
-                " These runs were warm-started from scripted demonstrations (beyond the paper): the goal is about"
-                " learning from scratch, so this verdict does not decide it."
-            )
-        lines += [goal, ""]
+        lines += best_paragraph
+        for goal in goals:
+            if any(r.get("warm_start") for r in runs):
+                goal += (
+                    " These runs were warm-started from scripted demonstrations (beyond the paper): the goal is about"
+                    " learning from scratch, so this verdict does not decide it."
+                )
+            lines += [goal, ""]
         plot_level(level, runs, refs[level], out.parent / f"{out.stem}_{level}.png")
     return "\n".join(lines) + "\n"
 
@@ -630,6 +753,8 @@ def run_command(record: dict[str, Any], runs: str | os.PathLike[str]) -> str:
     args += ["--seeds", str(record["seed"]), "--budget", str(record["budget"]), "--eval-every", str(record["eval_every"])]
     args += ["--eval-episodes", str(record["eval_episodes"]), "--n-envs", str(record["n_envs"])]
     args += ["--max-cycles", str(record["env_kwargs"]["max_cycles"]), "--runs", str(runs)]
+    if record.get("validation_episodes"):
+        args += ["--validation-episodes", str(record["validation_episodes"])]
     extra = {k: v for k, v in record["env_kwargs"].items() if k != "max_cycles"}
     if extra:
         args += ["--env-kwargs", *format_hyperparams(extra)]
@@ -734,6 +859,13 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--budget", type=int, default=100_000, help="team-steps per run")
     parser.add_argument("--eval-every", type=int, default=20_000, help="team-steps between evaluations")
     parser.add_argument("--eval-episodes", type=int, default=16, help="evaluation episodes (seeds 1,000,000 + j)")
+    parser.add_argument(
+        "--validation-episodes",
+        type=int,
+        default=0,
+        help="also play this many episodes on validation seeds (3,000,000 + j) at every evaluation point and keep the "
+        "best point as <runs>/<level>/seed_<s>_best.zip (the page reports its held-out evaluation); 0: off",
+    )
     parser.add_argument("--n-envs", type=int, default=8, help="training envs per run")
     parser.add_argument("--max-cycles", type=int, default=1000, help="episode length (the thesis' 1000)")
     parser.add_argument("--hyperparams", nargs="*", default=[], help="MA2DBT arguments key:value (python literals)")
@@ -812,6 +944,8 @@ def main(argv: list[str] | None = None) -> None:
                 "env_kwargs": env_kwargs,
                 "path": str(path),
             }
+            if args.validation_episodes:  # absent when off, so runs from before the option keep their settings
+                task["validation_episodes"] = args.validation_episodes
             if args.warm_start:
                 task["warm_start"] = {"episodes": args.warm_start, "epochs": args.warm_start_epochs}
                 if args.dagger_rounds:
