@@ -320,7 +320,9 @@ def test_validation_keeps_the_best_point_without_changing_training(tmp_path, mon
 
     # at 40 cycles no recon episode succeeds, so choose on the return, which varies from point to point
     monkeypatch.setitem(bench.GOALS, "recon", ("return", 0.8, 300_000))
-    plain = bench.train_run({**VALIDATED_TASK, "path": str(tmp_path / "plain" / "recon" / "seed_0.json")})
+    plain_path = tmp_path / "plain" / "recon" / "seed_0.json"
+    bench._run_and_store({**VALIDATED_TASK, "path": str(plain_path)})
+    plain = json.loads(plain_path.read_text())
     path = tmp_path / "validated" / "recon" / "seed_0.json"
     bench._run_and_store({**VALIDATED_TASK, "validation_episodes": 3, "path": str(path)})
     record = json.loads(path.read_text())
@@ -336,6 +338,17 @@ def test_validation_keeps_the_best_point_without_changing_training(tmp_path, mon
     again = bench.evaluate(best, "recon", 2, {"max_cycles": 40})
     assert {key: float(np.mean(v)) for key, v in again.items()} == record["curve"][chosen]["sampled"]
     assert "--validation-episodes 3" in bench.run_command(record, tmp_path / "validated")
+    # --export-best puts the chosen point, not the final policy, into the zoo layout
+    agents = tmp_path / "agents"
+    bench.main(["--runs", str(tmp_path / "validated"), "--seeds", "0", "--export", str(agents), "--export-best"])
+    exported = MA2DBT.load(agents / "ma2dbt" / "EscortEnv-v0_1" / "EscortEnv-v0.zip", device="cpu")
+    assert exported.num_timesteps == record["best"]["team_steps"]
+    for name, value in best.policy.state_dict().items():
+        assert th.equal(exported.policy.state_dict()[name], value), name
+    command = (agents / "ma2dbt" / "EscortEnv-v0_1" / "EscortEnv-v0" / "command.txt").read_text()
+    assert command.rstrip().endswith("--export-best")
+    with pytest.raises(SystemExit):  # a run without validation has no best point to export
+        bench.main(["--runs", str(tmp_path / "plain"), "--seeds", "0", "--export", str(agents), "--export-best"])
 
 
 def test_a_run_stopped_before_its_best_copy_makes_it_on_resume(tmp_path, monkeypatch):

@@ -768,7 +768,7 @@ def run_command(record: dict[str, Any], runs: str | os.PathLike[str]) -> str:
     return " ".join(shlex.quote(a) for a in args)
 
 
-def export_run(record_path: str | os.PathLike[str], folder: str | os.PathLike[str]) -> pathlib.Path:
+def export_run(record_path: str | os.PathLike[str], folder: str | os.PathLike[str], best: bool = False) -> pathlib.Path:
     """Copy a finished run into the RL Zoo's layout, ``<folder>/ma2dbt/EscortEnv-v0_<n>/`` (the next free ``n``).
 
     The run folder gets the model ``EscortEnv-v0.zip`` and, in ``EscortEnv-v0/``, the ``config.yml`` that
@@ -779,8 +779,10 @@ def export_run(record_path: str | os.PathLike[str], folder: str | os.PathLike[st
 
     :param record_path: the run's ``<runs>/<level>/seed_<s>.json`` (its zip beside it)
     :param folder: the trained-agents folder (``-f`` of ``evaluate``)
+    :param best: export the point chosen on the validation seeds (``seed_<s>_best.zip``) instead of the final policy
     :return: the new run folder
     :raises FileNotFoundError: without the record or its zip
+    :raises ValueError: ``best`` for a run made without ``--validation-episodes``
     """
     from collections import OrderedDict
 
@@ -788,11 +790,13 @@ def export_run(record_path: str | os.PathLike[str], folder: str | os.PathLike[st
     from rl_zoo3 import utils as zoo_utils
 
     record_path = pathlib.Path(record_path)
-    model = record_path.with_suffix(".zip")
+    model = _best_path(record_path) if best else record_path.with_suffix(".zip")
     for path in (record_path, model):
         if not path.is_file():
             raise FileNotFoundError(f"{path}: no such file (a finished escort_learning run has its .json and its .zip)")
     record = json.loads(record_path.read_text())
+    if best and "best" not in record:
+        raise ValueError(f"{record_path}: this run chose no best point (it ran without --validation-episodes)")
     env_id = "EscortEnv-v0"
     algo = pathlib.Path(folder) / "ma2dbt"
     algo.mkdir(parents=True, exist_ok=True)
@@ -807,7 +811,7 @@ def export_run(record_path: str | os.PathLike[str], folder: str | os.PathLike[st
     config["policy"] = "MlpPolicy"
     runs = record_path.parent.parent
     export = ["python", "-m", "sb3_ma2dbt.benchmarks.escort_learning", "--runs", str(runs), "--levels", record["level"]]
-    export += ["--seeds", str(record["seed"]), "--export", str(folder)]
+    export += ["--seeds", str(record["seed"]), "--export", str(folder), *(["--export-best"] if best else [])]
     command = run_command(record, runs) + "\n" + " ".join(shlex.quote(a) for a in export)
     write_atomic(run / env_id / "config.yml", yaml.dump(OrderedDict(sorted(config.items()))))
     write_atomic(run / env_id / "command.txt", command + "\n")
@@ -903,6 +907,11 @@ def _parser() -> argparse.ArgumentParser:
         help="copy the finished runs of --levels and --seeds into FOLDER in the RL Zoo's layout (ma2dbt/EscortEnv-v0_<n>/, "
         "for python -m sb3_ma2dbt.evaluate -f FOLDER) and stop: no training, no page",
     )
+    parser.add_argument(
+        "--export-best",
+        action="store_true",
+        help="with --export: the point each run chose on its validation seeds (--validation-episodes), not its final policy",
+    )
     return parser
 
 
@@ -925,8 +934,8 @@ def main(argv: list[str] | None = None) -> None:
             for seed in args.seeds:
                 record = runs / level / f"seed_{seed}.json"
                 try:
-                    print(f"{record} -> {export_run(record, args.export)}")
-                except FileNotFoundError as error:
+                    print(f"{record} -> {export_run(record, args.export, best=args.export_best)}")
+                except (FileNotFoundError, ValueError) as error:
                     parser.error(str(error))
         return
     tasks = []
