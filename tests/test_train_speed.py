@@ -19,3 +19,27 @@ def test_smallest_configuration_writes_every_row(tmp_path: pathlib.Path) -> None
         assert any(line.startswith(f"| 2 | {n_envs} | 1 |") for line in rows), n_envs
     assert "MA2DBT / PPO =" in page
     assert "nan" not in page
+
+
+def test_the_before_table_times_mat_and_ma2dbt_against_a_copy_of_the_package(tmp_path: pathlib.Path) -> None:
+    # The "before" package is this checkout's own: both columns run the same code in separate processes.
+    root = pathlib.Path(__file__).resolve().parent.parent
+    out = tmp_path / "train_speed.md"
+    argv = ["--algos", "MA2DBT", "--timesteps", "64", "--n-steps", "32", "--batch-size", "32", "--n-epochs", "1"]
+    argv += ["--no-scale", "--threads", "1", "--in-process", "--out", str(out), "--before", str(root)]
+    argv += ["--before-rows", "vanilla", "mat", "--before-label", "this checkout", "--update-repeats", "1"]
+    train_speed.main([*argv, "--update-rollout", "32"])
+    page = out.read_text()
+    rows = [line for line in page.splitlines() if line.startswith(("| MAT (preset) | 1 |", "| MA2DBT, vanilla | 1 |"))]
+    assert len(rows) == 2, page
+    for line in rows:
+        before, after = (float(cell.split()[0]) for cell in line.split("|")[3:5])
+        assert before > 0 and after > 0
+    assert "(this checkout)" in page and "minibatches of\n32 team-steps" in page
+
+
+def test_time_update_refuses_a_block_for_mat() -> None:
+    import pytest
+
+    with pytest.raises(ValueError, match="MAT without one"):
+        train_speed.time_update("delight", threads=1, repeats=1, algo="MAT")

@@ -15,10 +15,10 @@ shows how MA2DBT and PPO grow with the agents and the envs at 1 and 2 threads.
 
 Each run trains ``--timesteps`` team-steps and drops its first iteration (one rollout and one update: C
 compilation, allocation); team-steps/s = team-steps of the kept iterations / their rollout + update time.
-``--before DIR`` also times MA2DBT's update per minibatch with the package found in ``DIR`` (a copy of an
-older version of the code, e.g. ``git archive <commit> sb3_ma2dbt envs | tar -x -C DIR``), side by side
-with this version. Goals (issue 13): MA2DBT / PPO ≥ 0.5 at identical settings; MA2DBT's defaults ≥ 500
-team-steps/s.
+``--before DIR`` also times the update per minibatch of MA2DBT (DeLighT and vanilla) and MAT with the package
+found in ``DIR`` (a copy of an older version of the code, e.g. ``git archive <commit> sb3_ma2dbt envs | tar -x -C
+DIR``), side by side with this version (``--before-rows`` picks the policies, ``--before-label`` names the copy).
+Goals (issue 13): MA2DBT / PPO ≥ 0.5 at identical settings; MA2DBT's defaults ≥ 500 team-steps/s.
 """
 
 from __future__ import annotations
@@ -47,6 +47,7 @@ LABELS = {
     "MADDPG": "MADDPG",
     "PPO": "SB3 PPO (team view)",
 }
+BEFORE_ROWS = {"delight": "MA2DBT, DeLighT", "vanilla": "MA2DBT, vanilla", "mat": "MAT (preset)"}
 
 
 def build(algo: str, n_agents: int, n_envs: int, n_steps: int, batch_size: int, n_epochs: int, seed: int = 0) -> Any:
@@ -146,33 +147,43 @@ def run_cell(
     }
 
 
-def time_update(block: str, threads: int, repeats: int, n_agents: int = 6) -> dict[str, float]:
-    """MA2DBT's ``train()`` per minibatch (256 team-steps, 10 epochs over one 256-step rollout), in this process.
+def time_update(
+    block: str | None, threads: int, repeats: int, n_agents: int = 6, algo: str = "MA2DBT", rollout: int = 256
+) -> dict[str, float]:
+    """``train()`` per minibatch (10 epochs over one rollout, minibatches of ``min(256, rollout)`` team-steps), in
+    this process, for MA2DBT with a block or the MAT preset (its product view: one token per agent).
 
-    :param block: ``"delight"`` or ``"vanilla"``
+    :param block: ``"delight"`` or ``"vanilla"`` for MA2DBT; ``None`` for MAT (the preset's own blocks)
     :param threads: ``torch.set_num_threads``
     :param repeats: timed ``train()`` calls (after one warm-up call)
     :param n_agents: UAVs per team
+    :param algo: ``"MA2DBT"`` or ``"MAT"``
+    :param rollout: team-steps per rollout (one env)
     :return: median, min and max milliseconds per minibatch
     """
     import gymnasium as gym
     import torch as th
 
     import envs  # noqa: F401
-    from sb3_ma2dbt.ma2dbt import MA2DBT
+    from sb3_ma2dbt.ma2dbt import MA2DBT, MAT
 
+    if algo not in ("MA2DBT", "MAT") or (algo == "MAT") != (block is None):
+        raise ValueError(f"time_update: MA2DBT with a block or MAT without one, got {algo!r} with block {block!r}")
     th.set_num_threads(threads)
     env = gym.make(ENV_ID, n_agents=n_agents)
-    policy_kwargs = {"block": block}
-    model = MA2DBT(
-        "MlpPolicy", env, n_steps=256, batch_size=256, n_epochs=10, seed=0, device="cpu", policy_kwargs=policy_kwargs
-    )
-    model.learn(256)
+    batch = min(256, rollout)
+    settings = {"n_steps": rollout, "batch_size": batch, "n_epochs": 10, "seed": 0, "device": "cpu"}
+    if algo == "MAT":
+        model = MAT("MlpPolicy", env, **settings)
+    else:
+        model = MA2DBT("MlpPolicy", env, policy_kwargs={"block": block}, **settings)
+    model.learn(rollout)
+    minibatches = 10 * (rollout // batch)
     times = []
     for _ in range(repeats):
         start = time.perf_counter()
         model.train()
-        times.append((time.perf_counter() - start) / 10 * 1e3)
+        times.append((time.perf_counter() - start) / minibatches * 1e3)
     return {"median": statistics.median(times), "min": min(times), "max": max(times)}
 
 
@@ -271,6 +282,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--before", default=None, help="a folder holding an older sb3_ma2dbt (and envs) to time side by side")
     parser.add_argument("--update-repeats", type=int, default=5)
     parser.add_argument(
+        "--before-rows", nargs="+", default=list(BEFORE_ROWS), choices=BEFORE_ROWS, help="policies timed before/after"
+    )
+    parser.add_argument("--before-label", default="an older copy", help="what the --before package is, for the page")
+    parser.add_argument("--update-rollout", type=int, default=256, help="team-steps per rollout of the before/after timing")
+    parser.add_argument(
         "--in-process", action="store_true", help="run every cell in this process (tests; no memory isolation)"
     )
     parser.add_argument("--out", default="docs/results/train_speed.md")
@@ -333,14 +349,16 @@ def main(argv: list[str] | None = None) -> None:
 
     before = ""
     if args.before is not None:
-        lines = ["| block | threads | before ms / minibatch | after ms / minibatch | speed-up |", "|---|---|---|---|---|"]
-        for block in ("delight", "vanilla"):
+        lines = ["| policy | threads | before ms / minibatch | after ms / minibatch | speed-up |", "|---|---|---|---|---|"]
+        for row in args.before_rows:
+            algo, block = ("MAT", None) if row == "mat" else ("MA2DBT", row)
             for threads in args.threads:
-                kwargs = {"block": block, "threads": threads, "repeats": args.update_repeats}
+                kwargs = {"block": block, "algo": algo, "threads": threads, "repeats": args.update_repeats}
+                kwargs["rollout"] = args.update_rollout
                 old = in_subprocess({"fn": "update", "kwargs": kwargs}, pythonpath=str(pathlib.Path(args.before).resolve()))
                 new = in_subprocess({"fn": "update", "kwargs": kwargs}, in_process=args.in_process)
                 lines.append(
-                    f"| {block} | {threads} | {old['median']:.1f} ({old['min']:.1f}–{old['max']:.1f}) "
+                    f"| {BEFORE_ROWS[row]} | {threads} | {old['median']:.1f} ({old['min']:.1f}–{old['max']:.1f}) "
                     f"| {new['median']:.1f} ({new['min']:.1f}–{new['max']:.1f}) | {old['median'] / new['median']:.2f}× |"
                 )
         before = "\n".join(lines)
@@ -384,11 +402,12 @@ team-steps per run, first iteration dropped. The agents vary at {args.envs[len(a
 """
     if before:
         page += f"""
-## MA2DBT's update per minibatch, before and after
+## The update per minibatch, before and after
 
-`train()` on one 256-step rollout of 6 UAVs, 10 minibatches of 256 team-steps × 36 tokens: median of
-{args.update_repeats} calls (min–max), milliseconds per minibatch; "before" runs the package in `{args.before}`
-(the code before the faster teacher-forced pass), "after" this one, one after the other in this run.
+`train()` on one {args.update_rollout}-step rollout of 6 UAVs, 10 epochs of minibatches of
+{min(256, args.update_rollout)} team-steps (MA2DBT: 36 tokens per team-step, MAT: 6, one per UAV over its
+composite actions): median of {args.update_repeats} calls (min–max), milliseconds per minibatch; "before" runs
+the package in `{args.before}` ({args.before_label}), "after" this one, one after the other in this run.
 
 {before}
 """
