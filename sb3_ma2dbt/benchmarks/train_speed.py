@@ -29,6 +29,7 @@ import math
 import os
 import pathlib
 import resource
+import shlex
 import statistics
 import subprocess
 import sys
@@ -367,7 +368,7 @@ def main(argv: list[str] | None = None) -> None:
     from sb3_ma2dbt.common.save_util import write_page
     from sb3_ma2dbt.info import markdown
 
-    command = "python -m sb3_ma2dbt.benchmarks.train_speed " + " ".join(sys.argv[1:] if argv is None else argv)
+    command = "python -m sb3_ma2dbt.benchmarks.train_speed " + shlex.join(sys.argv[1:] if argv is None else argv)
     page = f"""# Training throughput on {ENV_ID}
 
 Command: `{command.strip()}` ({time.perf_counter() - started:.0f} s).
