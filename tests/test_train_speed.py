@@ -43,3 +43,10 @@ def test_time_update_refuses_a_block_for_mat() -> None:
 
     with pytest.raises(ValueError, match="MAT without one"):
         train_speed.time_update("delight", threads=1, repeats=1, algo="MAT")
+
+
+def test_an_empty_update_rollout_is_refused() -> None:
+    import pytest
+
+    with pytest.raises(SystemExit):
+        train_speed.main(["--update-rollout", "0", "--no-scale", "--algos", "PPO"])

@@ -179,7 +179,7 @@ def time_update(
     else:
         model = MA2DBT("MlpPolicy", env, policy_kwargs={"block": block}, **settings)
     model.learn(rollout)
-    minibatches = 10 * (rollout // batch)
+    minibatches = 10 * math.ceil(rollout / batch)  # the last minibatch of a rollout may be shorter
     times = []
     for _ in range(repeats):
         start = time.perf_counter()
@@ -296,6 +296,8 @@ def main(argv: list[str] | None = None) -> None:
     if args.worker is not None:
         _worker(args.worker)
         return
+    if args.update_rollout < 1:
+        parser.error(f"--update-rollout must be at least 1 team-step, got {args.update_rollout}")
     load_start, started = _load(), time.perf_counter()
     settings = {"n_steps": args.n_steps, "batch_size": args.batch_size, "n_epochs": args.n_epochs}
 
