@@ -8,6 +8,7 @@ results page (its folder made first), the last step of every benchmark.
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import pathlib
@@ -15,12 +16,16 @@ import uuid
 import zipfile
 from typing import Any
 
+import torch as th
+
 
 __all__ = [
+    "SAVED_WITHOUT",
     "TMP_MARK",
     "RefuseForeignZips",
     "as_zip_path",
     "check_saved_algorithm",
+    "save_policy_only",
     "saved_algorithm",
     "saved_value",
     "write_atomic",
@@ -128,7 +133,7 @@ class RefuseForeignZips:
         :return: the model
         """
         check_saved_algorithm(cls, path)
-        return super().load(  # type: ignore[misc]
+        model = super().load(  # type: ignore[misc]
             path,
             env=env,
             device=device,
@@ -137,6 +142,107 @@ class RefuseForeignZips:
             force_reset=force_reset,
             **kwargs,
         )
+        _pop_saved_without(model)
+        return model
+
+    def set_parameters(  # type: ignore[no-untyped-def]
+        self,
+        load_path_or_dict: Any,
+        exact_match: bool = True,
+        device: Any = "auto",
+    ) -> None:
+        """SB3's ``set_parameters``; a policy-only zip (:func:`save_policy_only`) may lack its optimizers' states.
+
+        Those optimizers keep their fresh state (continued training restarts Adam's moments); any other missing
+        or unknown state dict is still an error.
+
+        :param load_path_or_dict: the zip, or a dict of state dicts
+        :param exact_match: require every state dict the algorithm saves (less the ones the zip says it lacks)
+        :param device: torch device
+        """
+        without = set(getattr(self, SAVED_WITHOUT, None) or ())
+        if not (without and exact_match and isinstance(load_path_or_dict, dict)):
+            super().set_parameters(load_path_or_dict, exact_match=exact_match, device=device)  # type: ignore[misc]
+            return
+        expected = set(self._get_torch_save_params()[0]) - without  # type: ignore[attr-defined]
+        if set(load_path_or_dict) != expected:
+            # a RuntimeError, not SB3's ValueError: SB3's load answers a ValueError by reading "policy.optimizer"
+            raise RuntimeError(
+                f"This policy-only zip holds the state dicts {sorted(load_path_or_dict)}, expected {sorted(expected)} "
+                f"(all but {sorted(without)})."
+            )
+        super().set_parameters(load_path_or_dict, exact_match=False, device=device)  # type: ignore[misc]
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), SAVED_WITHOUT]  # type: ignore[misc]
+
+
+def save_policy_only(model: Any, path: str | os.PathLike[str], float16: bool = False) -> pathlib.Path:
+    """Save ``model`` as an SB3 zip without its optimizers' states, written atomically; its class's ``load`` reads it.
+
+    Adam keeps two moments per weight, so a full zip is about three times its weights. This one holds the
+    weights (and buffers) only, for shipping a trained agent: ``predict`` acts exactly as the saved model did
+    (with ``float16=False``), and ``learn`` goes on from fresh optimizer states.
+
+    :param model: a model of an algorithm whose ``load`` is :class:`RefuseForeignZips`'s
+    :param path: the zip to write (``.zip`` appended when it has no suffix, as SB3 does)
+    :param float16: store the floating-point *parameters* as float16 (buffers such as running statistics stay
+        as they are); loading casts them back to the model's dtype, so ``predict`` sees weights rounded to
+        11 significant bits: a different, if close, policy, to be evaluated as saved
+    :return: the zip's path
+    :raises TypeError: for a model whose ``load`` would not accept the missing optimizer states
+    """
+    if not isinstance(model, RefuseForeignZips):
+        raise TypeError(f"{type(model).__qualname__}.load cannot read a policy-only zip; save it with model.save().")
+    path = pathlib.Path(path)
+    if not path.suffix:
+        path = path.with_suffix(".zip")
+    names = model._get_torch_save_params()[0]
+    dropped = [name for name in names if isinstance(_attribute(model, name), th.optim.Optimizer)]
+    full = io.BytesIO()
+    model.save(full)
+    out = io.BytesIO()
+    with zipfile.ZipFile(full) as source, zipfile.ZipFile(out, mode="w") as dest:
+        for item in source.infolist():
+            name = item.filename
+            if name.endswith(".pth") and name[: -len(".pth")] in dropped:
+                continue
+            content = source.read(name)
+            if name == "data":
+                data = json.loads(content.decode())
+                data[SAVED_WITHOUT] = dropped
+                content = json.dumps(data, indent=4).encode()
+            elif float16 and name.endswith(".pth") and name[: -len(".pth")] in names:
+                content = _half_parameters(_attribute(model, name[: -len(".pth")]), content)
+            dest.writestr(item, content)
+    write_atomic(path, out.getvalue())
+    return path
+
+
+def _attribute(model: Any, name: str) -> Any:
+    """``model.a.b`` for ``name = "a.b"``."""
+    for part in name.split("."):
+        model = getattr(model, part)
+    return model
+
+
+def _half_parameters(module: th.nn.Module, content: bytes) -> bytes:
+    """A saved state dict with ``module``'s floating-point parameters as float16 (buffers untouched)."""
+    state = th.load(io.BytesIO(content), map_location="cpu", weights_only=True)
+    parameters = {name for name, _ in module.named_parameters()}
+    half = {k: (v.half() if k in parameters and v.is_floating_point() else v) for k, v in state.items()}
+    buffer = io.BytesIO()
+    th.save(half, buffer)
+    return buffer.getvalue()
+
+
+#: The key, in a policy-only zip's data, of the state dicts it was saved without (:func:`save_policy_only`).
+SAVED_WITHOUT = "saved_without"
+
+
+def _pop_saved_without(model: Any) -> None:
+    """Forget the loaded zip's :data:`SAVED_WITHOUT` (a later ``save`` writes every state dict again)."""
+    model.__dict__.pop(SAVED_WITHOUT, None)
 
 
 #: The mark in the name of a file being written (a reader that finds one knows it is partial).
