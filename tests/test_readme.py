@@ -23,3 +23,4 @@ def test_the_readme_python_blocks_run_in_order(tmp_path, monkeypatch):
     for block in _python_blocks():
         exec(compile(block, "README.md", "exec"), namespace)
     assert (tmp_path / "m.zip").is_file()
+    assert (tmp_path / "m_policy.zip").stat().st_size < (tmp_path / "m.zip").stat().st_size
