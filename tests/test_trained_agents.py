@@ -13,13 +13,27 @@ AGENTS = sorted(p.parent for p in ROOT.glob("*/EscortEnv-v0_*/EscortEnv-v0.zip")
 
 
 def test_the_table_one_agents_are_there_each_at_most_2_mb_with_its_command_and_config():
-    assert {p.parent.name for p in AGENTS} >= {"ma2dbt", "mappo"}
+    assert {p.parent.name for p in AGENTS} >= {"ma2dbt", "mat", "mappo"}
     for run in AGENTS:
         assert (run / "EscortEnv-v0.zip").stat().st_size <= 2 * 1024 * 1024, run
         assert (run / "EscortEnv-v0" / "command.txt").read_text().startswith("python -m sb3_ma2dbt."), run
         with open(run / "EscortEnv-v0" / "config.yml") as f:
             config = dict(yaml.load(f, Loader=yaml.UnsafeLoader))
         assert config["env_kwargs"] == {"max_cycles": 1000}, run  # the thesis' episode length, the full mission
+
+
+def test_the_shipped_mat_is_a_float16_policy_only_zip_that_mat_loads():
+    """MAT's float32 zip with Adam's state is 7.6 MB; the shipped one is its policy-only float16 rewrite."""
+    import torch as th
+
+    from sb3_ma2dbt.common.save_util import saved_value
+    from sb3_ma2dbt.ma2dbt import MAT
+
+    path = ROOT / "mat" / "EscortEnv-v0_1" / "EscortEnv-v0.zip"
+    assert saved_value(path, "saved_without", None) == ["policy.optimizer"]
+    model = MAT.load(path, device="cpu")
+    weights = [p for p in model.policy.parameters() if p.numel() > 1000]
+    assert weights and all(th.equal(p, p.half().float()) for p in weights)  # values a float16 can hold
 
 
 def test_evaluate_plays_every_shipped_agent(tmp_path):

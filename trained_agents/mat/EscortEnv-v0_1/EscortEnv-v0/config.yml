@@ -1,0 +1,19 @@
+!!python/object/apply:collections.OrderedDict
+- - - baseline
+    - gae
+  - - batch_size
+    - 256
+  - - env_kwargs
+    - max_cycles: 1000
+  - - learning_rate
+    - 0.001
+  - - n_envs
+    - 16
+  - - n_steps
+    - 64
+  - - n_timesteps
+    - 5000000.0
+  - - policy
+    - MlpPolicy
+  - - policy_kwargs
+    - dict(block='vanilla', split_actions=False, d_model=64, n_blocks=1, n_head=1)
