@@ -275,3 +275,43 @@ def test_the_papers_specs_check_and_state_the_papers_budget(path: Path) -> None:
     assert len(spec.seeds) >= 3
     assert "paper" in spec.raw and "budget" in str(spec.raw["paper"]).lower()
     assert make_tasks(spec)
+
+
+# ---------------------------------------------------------------------------------------------- policy entropy
+def test_entropy_of_a_grid_s_policies_against_a_hand_calculation(local_grid: Path, tmp_path: Path, capsys) -> None:
+    """The grid's MA2DBT runs get one value per seed (MAPPO's are skipped); a policy whose head gives every option
+    the same logit has the entropy of the uniform distribution, ln(options) per token, averaged over the tokens;
+    a head that puts a margin of 30 on one option per token has entropy ~0."""
+    import gymnasium as gym
+    import numpy as np
+    import torch as th
+
+    from sb3_ma2dbt.experiments.entropy import entropy_table, policy_entropy, run_entropies
+    from sb3_ma2dbt.ma2dbt import MA2DBT
+
+    rows = run_entropies(local_grid, steps=4)
+    assert [(r["algo"], r["seed"]) for r in rows] == [("ma2dbt_small", 0), ("ma2dbt_small", 1)]
+    env = gym.make("CoordinationGame-v0")
+    nvec = np.asarray(env.action_space.nvec).reshape(-1)
+    uniform = float(np.mean(np.log(nvec)))
+    assert all(0 < r["entropy"] <= uniform + 1e-6 for r in rows)
+    assert "| ma2dbt_small | " in entropy_table(rows, 4)
+
+    model = MA2DBT.load(local_grid / "ma2dbt_small" / "CoordinationGame-v0" / "seed_0" / "model.zip", device="cpu")
+    with th.no_grad():
+        model.policy.action_head.weight.zero_()
+        model.policy.action_head.bias.zero_()
+    model.policy.invalidate_fast_decode()
+    assert policy_entropy(model, env, steps=6, seed=0) == pytest.approx(uniform, abs=1e-5)
+    assert set(nvec.tolist()) == {3} and model.policy.n_options % 3 == 0  # every head row block: 3 options
+    with th.no_grad():
+        model.policy.action_head.bias[::3] = 30.0  # the first option of every sub-action type
+    model.policy.invalidate_fast_decode()
+    p_other = np.exp(-30.0) / (1 + 2 * np.exp(-30.0))  # the two other options
+    peaked = -((1 - 2 * p_other) * np.log(1 - 2 * p_other) + 2 * p_other * np.log(p_other))
+    assert policy_entropy(model, env, steps=6, seed=0) == pytest.approx(peaked, rel=1e-3, abs=1e-12)
+
+    with pytest.raises(SystemExit) as exit_info:
+        main(["entropy", str(local_grid), "--steps", "2", "-o", str(tmp_path / "entropy.md")])
+    assert exit_info.value.code == 0
+    assert (tmp_path / "entropy.md").read_text().startswith("Mean per-token entropy")

@@ -6,6 +6,7 @@ Examples::
     python -m sb3_ma2dbt.experiments run experiments/fig5_go_together.yml --out results --scale 0.25
     python -m sb3_ma2dbt.experiments run SPEC.yml --out results --backend ray --ray-address auto
     python -m sb3_ma2dbt.experiments plot results/fig5_go_together
+    python -m sb3_ma2dbt.experiments entropy results/fig8_baselines_toys
 
 ``run`` checks the whole spec first: an unknown key, algorithm, env, env kwarg or hyperparameter, a budget
 ≤ 0 or bad seeds is one line ``sb3-ma2dbt-experiments: error: …`` on stderr and exit status 2, before any
@@ -45,6 +46,12 @@ def _parser() -> argparse.ArgumentParser:
     plot.add_argument("folder", help="the grid folder OUT/<name>")
     plot.add_argument("--metric", default=None, help="score column (default: the spec's metric, else return)")
     plot.add_argument("--reps", type=int, default=2000, help="bootstrap replications (default 2000)")
+    entropy = commands.add_parser(
+        "entropy", help="per-token entropy of each run's final policy", description="Entropy of a grid's policies."
+    )
+    entropy.add_argument("folder", help="the grid folder OUT/<name>")
+    entropy.add_argument("--steps", type=int, default=200, help="decisions played per run (default 200)")
+    entropy.add_argument("-o", "--out", default=None, help="also write the table to this Markdown file")
     return parser
 
 
@@ -85,6 +92,17 @@ def _plot(args: argparse.Namespace) -> int:
     return 0
 
 
+def _entropy(args: argparse.Namespace) -> int:
+    from sb3_ma2dbt.common.save_util import write_page
+    from sb3_ma2dbt.experiments.entropy import entropy_table, run_entropies
+
+    table = entropy_table(run_entropies(args.folder, args.steps), args.steps)
+    print(table, end="")
+    if args.out:
+        print(f"Wrote {write_page(args.out, table)}")
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> None:
     """Parse the command line and run the subcommand.
 
@@ -92,7 +110,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     """
     args = _parser().parse_args(sys.argv[1:] if argv is None else argv)
     try:
-        status = _run(args) if args.command == "run" else _plot(args)
+        status = {"run": _run, "plot": _plot, "entropy": _entropy}[args.command](args)
     except (SpecError, MissingExtraError) as error:
         if os.environ.get(TRACEBACK_VARIABLE):
             raise
