@@ -98,6 +98,9 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
     :param critic_lambda: λ of the critic's TD(λ) targets (pymarl's COMA: 0.8)
     :param critic_tau: Polyak coefficient of the target critic, applied after **every critic optimizer
         step** (θ' ← τ θ + (1 − τ) θ'; 1.0 copies)
+    :param critic_warmup: team-steps (counted from the start of training) during which an update trains the Q
+        critic and the value head only: the policy-gradient and entropy terms are off, so the actor stays near
+        its initial policy while Q learns (0: none, the paper's schedule; only with a Q baseline)
     :param critic_kwargs: ``d_model`` and ``n_layers`` of the critic
     :param stats_window_size: episodes averaged in the rollout logs
     :param tensorboard_log: tensorboard log folder (None: none)
@@ -137,6 +140,7 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         critic_learning_rate: float = 1e-4,
         critic_lambda: float = 0.8,
         critic_tau: float = 0.01,
+        critic_warmup: int = 0,
         critic_kwargs: dict[str, Any] | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -167,6 +171,10 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         get_baseline(baseline)  # a ValueError naming the registered baselines for an unknown one
         if not 0.0 < critic_tau <= 1.0:
             raise ValueError(f"critic_tau must be in (0, 1], got {critic_tau}.")
+        if critic_warmup < 0:
+            raise ValueError(f"critic_warmup must be ≥ 0 team-steps, got {critic_warmup}.")
+        if critic_warmup > 0 and baseline == "gae":
+            raise ValueError("critic_warmup warms up the Q critic, which baseline='gae' does not have; use a Q baseline.")
         if batch_size < 1 or n_steps < 1 or n_epochs < 1:
             raise ValueError(f"batch_size, n_steps and n_epochs must be ≥ 1, got {batch_size}, {n_steps}, {n_epochs}.")
         super().__init__(
@@ -207,6 +215,7 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         self.critic_learning_rate = critic_learning_rate
         self.critic_lambda = critic_lambda
         self.critic_tau = critic_tau
+        self.critic_warmup = critic_warmup
         self.critic_kwargs = dict(critic_kwargs or {})
         self.state_dim: int | None = None
         self.state_source: str | None = None
@@ -489,6 +498,8 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
             value_norm.update(self.rollout_buffer.returns)
         continue_training = True
         loss = th.zeros(())
+        # Critic warm-up: the rollouts up to critic_warmup team-steps train Q and V only (the actor's terms off).
+        actor_on = self.critic is None or self.num_timesteps > self.critic_warmup
         for epoch in range(self.n_epochs):
             approx_kl_divs, joint_kl_divs = [], []
             for data in self.rollout_buffer.get(self.batch_size):
@@ -512,7 +523,9 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
                     values_pred = old_values + th.clamp(values - old_values, -clip_range_vf, clip_range_vf)
                 value_loss = self._value_loss(returns, values_pred)
                 entropy_loss = -th.mean(entropy)
-                loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss
+                loss = self.vf_coef * value_loss
+                if actor_on:
+                    loss = loss + policy_loss + self.ent_coef * entropy_loss
 
                 pg_losses.append(policy_loss.item())
                 value_losses.append(value_loss.item())
@@ -551,6 +564,8 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         self.logger.record("train/explained_variance", explained_var)
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("train/clip_range", clip_range)
+        if self.critic_warmup:
+            self.logger.record("train/actor_on", float(actor_on))
         self.logger.record("train/advantage_mean", float(np.mean(advantages_all)))
         self.logger.record("train/advantage_std", float(np.std(advantages_all)))
         if value_norm is not None:
