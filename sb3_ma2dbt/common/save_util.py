@@ -1,4 +1,5 @@
-"""Refusing a zip saved by another algorithm (loading it would silently run the wrong algorithm), and atomic writes.
+"""Refusing a zip saved by another algorithm (loading it would silently run the wrong algorithm), policy-only zips
+(:func:`save_policy_only`: no optimizer state, for shipping trained agents), and atomic writes.
 
 Every algorithm of this package stores ``algorithm_class`` (``"module.ClassName"``) in its zip's data;
 ``load`` compares it with the loading class first (``docs/sb3_integration.md``, "SB3 extension
