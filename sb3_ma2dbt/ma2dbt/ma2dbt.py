@@ -98,9 +98,10 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
     :param critic_lambda: λ of the critic's TD(λ) targets (pymarl's COMA: 0.8)
     :param critic_tau: Polyak coefficient of the target critic, applied after **every critic optimizer
         step** (θ' ← τ θ + (1 − τ) θ'; 1.0 copies)
-    :param critic_warmup: team-steps (counted from the start of training) during which an update trains the Q
-        critic and the value head only: the policy-gradient and entropy terms are off, so the actor stays near
-        its initial policy while Q learns (0: none, the paper's schedule; only with a Q baseline)
+    :param critic_warmup: team-steps (of ``num_timesteps``, so a ``learn`` with ``reset_num_timesteps=True``
+        warms up again) during which an update trains the Q critic and the value head only: the policy-gradient
+        and entropy terms are off, so the actor stays near its initial policy while Q learns (0: none, the
+        paper's schedule; only with a Q baseline)
     :param critic_kwargs: ``d_model`` and ``n_layers`` of the critic
     :param stats_window_size: episodes averaged in the rollout logs
     :param tensorboard_log: tensorboard log folder (None: none)
