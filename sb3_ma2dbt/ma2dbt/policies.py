@@ -70,6 +70,11 @@ class TeamTransformerPolicy(TeamPredict, ActorCriticPolicy):
     :param fast_decode: decide with the compiled inference path of :mod:`sb3_ma2dbt.common.fast_decode` where it
         can run (CPU, no active dropout, a C compiler available); same distribution as the torch path, an order of
         magnitude faster (the times: ``docs/results/decision_time.md``)
+    :param separate_value_encoder: the values come from an encoder of their own (its own observation embedding,
+        agent embeddings and blocks, same configuration) instead of the actor's encoder (False, the paper's
+        Sec. III.C: "the encoder in the transformer was used to calculate the state value"). Beyond the paper,
+        as MAPPO's separate critic: the value loss then no longer moves the actor's representations. Costs one
+        more encoder pass per forward (the agents, not the tokens)
     """
 
     def __init__(
@@ -91,6 +96,7 @@ class TeamTransformerPolicy(TeamPredict, ActorCriticPolicy):
         use_sde: bool = False,
         value_norm: bool = False,
         fast_decode: bool = True,
+        separate_value_encoder: bool = False,
     ) -> None:
         if use_sde:
             raise ValueError("gSDE exploration is for continuous actions; MA2DBT's actions are discrete.")
@@ -104,6 +110,7 @@ class TeamTransformerPolicy(TeamPredict, ActorCriticPolicy):
         self.transformer_kwargs = dict(transformer_kwargs or {})
         self.fast_decode = bool(fast_decode)
         self.use_value_norm = bool(value_norm)
+        self.separate_value_encoder = bool(separate_value_encoder)
         self._fast_decision = FastDecision()
         super().__init__(
             observation_space,
@@ -190,6 +197,10 @@ class TeamTransformerPolicy(TeamPredict, ActorCriticPolicy):
         self.agent_embed = nn.Parameter(th.zeros(self.n_agents, d_model))
         self.encoder = Encoder(cfg)
         self.value_head = nn.Sequential(nn.Linear(d_model, d_model), nn.GELU(), nn.Linear(d_model, 1))
+        if self.separate_value_encoder:  # only then: zips saved without it keep loading
+            self.value_obs_embed = nn.Sequential(nn.LayerNorm(self.obs_dim), nn.Linear(self.obs_dim, d_model), nn.GELU())
+            self.value_agent_embed = nn.Parameter(th.zeros(self.n_agents, d_model))
+            self.value_encoder = Encoder(cfg)
         self.option_embed = nn.Embedding(self.n_options + 1, d_model)  # every option of every type, then the start token
         self.token_pos_embed = nn.Parameter(th.zeros(self.n_tokens, d_model))
         self.rep_proj = nn.Linear(d_model, d_model)
@@ -199,8 +210,12 @@ class TeamTransformerPolicy(TeamPredict, ActorCriticPolicy):
             self.value_norm = ValueNorm()
         nn.init.normal_(self.agent_embed, std=0.02)
         nn.init.normal_(self.token_pos_embed, std=0.02)
+        if self.separate_value_encoder:
+            nn.init.normal_(self.value_agent_embed, std=0.02)
         if self.ortho_init:
-            for module, gain in ((self.obs_embed[1], np.sqrt(2)), (self.value_head[0], np.sqrt(2)), (self.rep_proj, 1.0)):
+            embeds = [self.obs_embed[1]] + ([self.value_obs_embed[1]] if self.separate_value_encoder else [])
+            gains = [(module, np.sqrt(2)) for module in embeds]
+            for module, gain in (*gains, (self.value_head[0], np.sqrt(2)), (self.rep_proj, 1.0)):
                 nn.init.orthogonal_(module.weight, gain=gain)
                 nn.init.zeros_(module.bias)
             nn.init.orthogonal_(self.value_head[2].weight, gain=1.0)
@@ -225,6 +240,7 @@ class TeamTransformerPolicy(TeamPredict, ActorCriticPolicy):
             transformer_kwargs=self.transformer_kwargs,
             value_norm=self.use_value_norm,
             fast_decode=self.fast_decode,
+            separate_value_encoder=self.separate_value_encoder,
         )
         return data
 
@@ -237,7 +253,18 @@ class TeamTransformerPolicy(TeamPredict, ActorCriticPolicy):
         """
         x = self.obs_embed(obs.float()) + self.agent_embed  # (B, n, d_model)
         rep = self.encoder(x)  # (B, n, d_model)
+        if self.separate_value_encoder:
+            return rep, self.separate_values(obs)
         return rep, self.value_head(rep).squeeze(-1)
+
+    def separate_values(self, obs: th.Tensor) -> th.Tensor:
+        """Values ``(B, n)`` from the value encoder of ``separate_value_encoder`` (standardised with ``value_norm``).
+
+        :param obs: ``(B, n, obs_dim)``
+        :return: the value head's output on the value encoder's representations
+        """
+        x = self.value_obs_embed(obs.float()) + self.value_agent_embed  # (B, n, d_model)
+        return self.value_head(self.value_encoder(x)).squeeze(-1)
 
     def denormalize_values(self, values: th.Tensor) -> th.Tensor:
         """The value head's output in return units (the identity without value normalisation).
@@ -367,7 +394,8 @@ class TeamTransformerPolicy(TeamPredict, ActorCriticPolicy):
         if use_cache and (self.fast_decode if fast is None else fast) and not (self.training and self.dropout > 0):
             out = self._fast_decision.decide(self, obs, deterministic, action_masks)
             if out is not None:
-                return out[0], self.denormalize_values(out[1]), out[2]
+                values = self.separate_values(obs) if self.separate_value_encoder else out[1]  # compiled: shared
+                return out[0], self.denormalize_values(values), out[2]
         batch = obs.shape[0]
         rep, values = self.encode(obs)
         pos = self.token_pos_embed + self.rep_proj(rep)[:, self.tok_agent]  # (B, L, d_model), fixed per decision
