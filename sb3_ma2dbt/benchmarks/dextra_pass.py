@@ -38,6 +38,22 @@ from sb3_ma2dbt.common.transformer import DExTra, _shuffle_index, dextra_layout
 from sb3_ma2dbt.info import markdown
 
 
+def _input_and_mixer(unit: DExTra, x: Tensor) -> tuple[Tensor, Tensor, list[Tensor], list[Tensor]]:
+    """X = swish(LN(in_proj(x))), the output Linear's last-layer weight, and the input-mixer weights and biases.
+
+    :param unit: the DExTra unit
+    :param x: (..., d_m)
+    :return: X (M, d_h); the out_proj columns that see the last layer (d_o, d_o); the mixer weights (d_h, w_i) and
+        the flat biases of layers 2..N, followed by the X columns of out_proj (d_h, d_o) and its bias
+    """
+    d_h, d_o = unit.layout.d_hidden, unit.layout.d_out
+    z = F.silu(unit.in_norm(unit.in_proj(x.reshape(-1, x.shape[-1]))))  # (M, d_h)
+    w_last, w_z = unit.out_proj.weight.split([d_o, d_h], dim=1)
+    weights = [layer.weight[:, layer.in_group - d_h :].transpose(0, 1).reshape(d_h, -1) for layer in unit.layers[1:]]
+    biases = [layer.bias.reshape(-1) for layer in unit.layers[1:]]
+    return z, w_last, [*weights, w_z.t()], [*biases, unit.out_proj.bias]
+
+
 def forward_no_shuffle_copy(unit: DExTra, x: Tensor) -> Tensor:
     """``unit(x)`` with the feature shuffle read through strided views of the groups' outputs instead of copied.
 
@@ -51,11 +67,8 @@ def forward_no_shuffle_copy(unit: DExTra, x: Tensor) -> Tensor:
     """
     lead = x.shape[:-1]
     d_h, d_o = unit.layout.d_hidden, unit.layout.d_out
-    z = F.silu(unit.in_norm(unit.in_proj(x.reshape(-1, x.shape[-1]))))  # (M, d_h)
-    w_last, w_z = unit.out_proj.weight.split([d_o, d_h], dim=1)
-    mix_weights = [layer.weight[:, layer.in_group - d_h :].transpose(0, 1).reshape(d_h, -1) for layer in unit.layers[1:]]
-    mix_biases = [layer.bias.reshape(-1) for layer in unit.layers[1:]]
-    mix = torch.addmm(torch.cat([*mix_biases, unit.out_proj.bias]), z, torch.cat([*mix_weights, w_z.t()], dim=1))
+    z, w_last, mix_weights, mix_biases = _input_and_mixer(unit, x)
+    mix = torch.addmm(torch.cat(mix_biases), z, torch.cat(mix_weights, dim=1))
     mix_parts = mix.split([*unit.layout.widths[1:], d_o], dim=1)
     hs: list[Tensor] = [z]
     for i, (layer, norm) in enumerate(zip(unit.layers, unit.norms, strict=True)):
@@ -95,16 +108,11 @@ def forward_block_diagonal(unit: DExTra, x: Tensor) -> Tensor:
     """
     lead = x.shape[:-1]
     d_h, d_o = unit.layout.d_hidden, unit.layout.d_out
-    z = F.silu(unit.in_norm(unit.in_proj(x.reshape(-1, x.shape[-1]))))  # (M, d_h)
+    z, w_last, mix_weights, mix_biases = _input_and_mixer(unit, x)
     m = z.shape[0]
-    w_last, w_z = unit.out_proj.weight.split([d_o, d_h], dim=1)
     first = unit.layers[0]
-    mix_weights = [layer.weight[:, layer.in_group - d_h :].transpose(0, 1).reshape(d_h, -1) for layer in unit.layers[1:]]
-    mix_biases = [layer.bias.reshape(-1) for layer in unit.layers[1:]]
     mix = torch.addmm(
-        torch.cat([first.bias.reshape(-1), *mix_biases, unit.out_proj.bias]),
-        z,
-        torch.cat([torch.block_diag(*first.weight), *mix_weights, w_z.t()], dim=1),
+        torch.cat([first.bias.reshape(-1), *mix_biases]), z, torch.cat([torch.block_diag(*first.weight), *mix_weights], dim=1)
     )
     parts = mix.split([*unit.layout.widths, d_o], dim=1)
     h = z
