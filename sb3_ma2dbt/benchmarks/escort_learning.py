@@ -37,7 +37,6 @@ import ast
 import concurrent.futures as futures
 import datetime
 import json
-import multiprocessing
 import os
 import pathlib
 import platform
@@ -50,6 +49,7 @@ import numpy as np
 
 from sb3_ma2dbt.common.save_util import write_atomic
 from sb3_ma2dbt.common.schedules import LinearSchedule
+from sb3_ma2dbt.common.workers import worker_pool
 
 LEVELS = ("recon", "jam3", "jam6", "full")
 #: First evaluation seed; training seeds are ``seed * 1000 + i`` (i < n_envs ≤ 1000), far below it.
@@ -968,8 +968,7 @@ def main(argv: list[str] | None = None) -> None:
             tasks.append(task)
     if tasks and not args.render_only:
         print(f"training {len(tasks)} runs with {args.workers} workers ...", flush=True)
-        context = multiprocessing.get_context("spawn")
-        with futures.ProcessPoolExecutor(max_workers=args.workers, mp_context=context) as pool:
+        with worker_pool(args.workers) as pool:
             for finished in futures.as_completed([pool.submit(_run_and_store, t) for t in tasks]):
                 print("finished", finished.result(), flush=True)
     records = []

@@ -33,7 +33,6 @@ from __future__ import annotations
 import argparse
 import copy
 import json
-import multiprocessing
 import resource
 import statistics
 import subprocess
@@ -55,6 +54,7 @@ from sb3_ma2dbt.common.save_util import write_page
 from sb3_ma2dbt.info import markdown
 from sb3_ma2dbt.common.benchmark_settings import EntryFormat, Section, load_benchmark_settings
 from sb3_ma2dbt.common.config_checks import CONFIG_DIR, ZooInputError
+from sb3_ma2dbt.common import workers
 
 __all__ = [
     "ALGORITHMS",
@@ -389,7 +389,7 @@ def main(argv: list[str] | None = None) -> None:
         for seed in args.seeds
     ]
     if args.jobs > 1:
-        with multiprocessing.get_context("spawn").Pool(args.jobs) as pool:
+        with workers.pool(args.jobs) as pool:
             results = pool.starmap(_train_and_score, tasks)
     else:
         results = [_train_and_score(*task) for task in tasks]

@@ -6,7 +6,9 @@ operating system releases it when the runner dies, even by ``kill -9``), removes
 the others to a backend:
 
 * ``local`` — a ``ProcessPoolExecutor`` of ``--workers`` processes started with ``spawn`` (forking a process
-  that holds torch's thread pools is unsafe); each run writes its files beside its final folder and renames
+  that holds torch's thread pools is unsafe) that exit when the runner dies (:mod:`sb3_ma2dbt.common.workers`:
+  otherwise a rerun, which takes the released lock, would train the same runs beside the orphans); each run
+  writes its files beside its final folder and renames
   them into place (:func:`~sb3_ma2dbt.experiments.runner.run_in_place`);
 * ``ray`` — one Ray task per run (``num_cpus=1``) on a local Ray started here, or on the cluster at
   ``--ray-address``; a task trains in a temporary folder of its node and returns the files, which this
@@ -25,15 +27,15 @@ import os
 import sys
 import traceback
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, wait
 from dataclasses import asdict, dataclass, field
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
 from tqdm.auto import tqdm
 
 from sb3_ma2dbt.common.extras import missing_extra
+from sb3_ma2dbt.common.workers import worker_pool
 from sb3_ma2dbt.experiments.runner import (
     RESULT,
     RunTask,
@@ -103,7 +105,7 @@ def _log(root: Path, name: str, line: str) -> None:
 
 
 def _local(tasks: Sequence[RunTask], root: Path, workers: int, done: Callable[[RunTask, BaseException | None], None]) -> None:
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+    with worker_pool(workers) as pool:
         futures = {pool.submit(run_in_place, task, str(root)): task for task in tasks}
         while futures:
             finished, _ = wait(futures, return_when=FIRST_COMPLETED)
