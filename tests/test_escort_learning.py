@@ -26,6 +26,8 @@ def test_a_tiny_benchmark_runs_resumes_and_renders(tmp_path):
     page = out.read_text()
     assert "## Level `recon`" in page and "page_recon.png" in page and "Goal: success ≥ 0.80" in page
     assert (tmp_path / "page_recon.png").stat().st_size > 1000
+    command = page.split("(this page: `", 1)[1].split("`).", 1)[0]  # pasted into a shell, it reruns this page
+    assert shlex.split(command) == ["python", "-m", "sb3_ma2dbt.benchmarks.escort_learning", *argv]
     data = json.loads(out.with_suffix(".json").read_text())
     assert {r["seed"] for r in data["runs"]} == {0, 1} and set(data["references"]["recon"]) == {"random", "scripted"}
     stamp = (runs / "recon" / "seed_0.json").stat().st_mtime_ns

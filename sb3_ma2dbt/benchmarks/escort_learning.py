@@ -604,7 +604,7 @@ def render(
         "# MA2DBT learning the escort mission, per complexity level",
         "",
         "Produced by `python -m sb3_ma2dbt.benchmarks.escort_learning` "
-        f"(this page: `python -m sb3_ma2dbt.benchmarks.escort_learning {' '.join(argv)}`).",
+        f"(this page: `python -m sb3_ma2dbt.benchmarks.escort_learning {shlex.join(argv)}`).",  # pasteable: quoted
         "",
         f"Machine: {_cpu_model()}, {os.cpu_count()} cores, no GPU; Python "
         f"{platform.python_version()}, sb3_ma2dbt {sb3_ma2dbt.__version__}; date {datetime.date.today()}. "
