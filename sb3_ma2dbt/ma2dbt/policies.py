@@ -213,9 +213,10 @@ class TeamTransformerPolicy(TeamPredict, ActorCriticPolicy):
         if self.separate_value_encoder:
             nn.init.normal_(self.value_agent_embed, std=0.02)
         if self.ortho_init:
-            embeds = [self.obs_embed[1]] + ([self.value_obs_embed[1]] if self.separate_value_encoder else [])
-            gains = [(module, np.sqrt(2)) for module in embeds]
-            for module, gain in (*gains, (self.value_head[0], np.sqrt(2)), (self.rep_proj, 1.0)):
+            gains = [(self.obs_embed[1], np.sqrt(2)), (self.value_head[0], np.sqrt(2)), (self.rep_proj, 1.0)]
+            if self.separate_value_encoder:
+                gains.insert(1, (self.value_obs_embed[1], np.sqrt(2)))  # this order: the RNG draws of the measured runs
+            for module, gain in gains:
                 nn.init.orthogonal_(module.weight, gain=gain)
                 nn.init.zeros_(module.bias)
             nn.init.orthogonal_(self.value_head[2].weight, gain=1.0)
@@ -457,6 +458,8 @@ class TeamTransformerPolicy(TeamPredict, ActorCriticPolicy):
 
     def predict_values(self, obs: PyTorchObs) -> th.Tensor:  # type: ignore[override]
         """Per-agent values ``(B, n)`` in return units."""
+        if self.separate_value_encoder:  # the actor's encoder is not needed for the values
+            return self.denormalize_values(self.separate_values(obs))  # type: ignore[arg-type]
         return self.denormalize_values(self.encode(obs)[1])  # type: ignore[arg-type]
 
     def get_distribution(self, obs: PyTorchObs) -> Any:  # type: ignore[override]
