@@ -23,6 +23,7 @@ from sb3_ma2dbt.common.devices import check_device
 from sb3_ma2dbt.common.team_policies import team_spaces
 from sb3_ma2dbt.ma2dbt.policies import TeamTransformerPolicy
 from sb3_ma2dbt.common.team_algorithm import TeamAlgorithm
+from sb3_ma2dbt.common.value_norm import ValueNorm
 from sb3_ma2dbt.ma2dbt.policies import MlpPolicy
 
 __all__ = ["DEFAULT_TOTAL_TIMESTEPS", "MA2DBT"]
@@ -33,6 +34,14 @@ SelfMA2DBT = TypeVar("SelfMA2DBT", bound="MA2DBT")
 DEFAULT_TOTAL_TIMESTEPS = 100_000
 
 _VALUE_LOSSES = ("huber", "mse")
+#: ``normalize_advantage`` value -> how the advantages are scaled (see the class docstring).
+_ADVANTAGE_SCALES: dict[bool | str, str] = {
+    True: "minibatch",
+    "minibatch": "minibatch",
+    False: "none",
+    "none": "none",
+    "returns": "returns",
+}
 
 
 def approx_kl(log_ratio: th.Tensor) -> tuple[float, float]:
@@ -73,7 +82,14 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
     :param gae_lambda: GAE's λ
     :param clip_range: PPO's ε (eq. 14), constant or schedule
     :param clip_range_vf: clipping of the value update (None: none)
-    :param normalize_advantage: normalise the per-token advantages over each minibatch
+    :param normalize_advantage: how the per-token advantages are scaled before eq. 14: ``True`` (or
+        ``"minibatch"``, SB3's and MAPPO's choice) standardises them over each minibatch, ``False`` (or ``"none"``)
+        leaves them raw, ``"returns"`` divides them by the running standard deviation of the value targets
+        (the returns) over every rollout so far, without centring. ``"returns"`` is for the Q baselines: their
+        per-token advantages can be tens of times smaller than GAE's, and standardising them per minibatch
+        multiplies the critic's noise by the same factor
+        (``docs/results/escort_learning_recon_300k_counterfactual_warmup.md``); divided by the returns' scale
+        they stay small where the critic sees little difference between options
     :param ent_coef: weight of the per-token entropy bonus
     :param vf_coef: weight of the value loss
     :param value_loss: ``"huber"`` (MAT's choice, with ``huber_delta``) or ``"mse"``
@@ -129,7 +145,7 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         gae_lambda: float = 0.95,
         clip_range: float | Schedule = 0.2,
         clip_range_vf: float | Schedule | None = None,
-        normalize_advantage: bool = True,
+        normalize_advantage: bool | str = True,
         ent_coef: float = 0.01,
         vf_coef: float = 1.0,
         value_loss: str = "huber",
@@ -176,6 +192,10 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
             raise ValueError(f"critic_warmup must be ≥ 0 team-steps, got {critic_warmup}.")
         if critic_warmup > 0 and baseline == "gae":
             raise ValueError("critic_warmup warms up the Q critic, which baseline='gae' does not have; use a Q baseline.")
+        if not isinstance(normalize_advantage, (bool, str)) or normalize_advantage not in _ADVANTAGE_SCALES:
+            raise ValueError(
+                f"normalize_advantage must be True, False, 'minibatch', 'none' or 'returns', got {normalize_advantage!r}."
+            )
         if batch_size < 1 or n_steps < 1 or n_epochs < 1:
             raise ValueError(f"batch_size, n_steps and n_epochs must be ≥ 1, got {batch_size}, {n_steps}, {n_epochs}.")
         super().__init__(
@@ -232,6 +252,8 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         )
         self.policy = self.policy.to(self.device)
         self._setup_critic()
+        # normalize_advantage="returns": running moments of the value targets (saved with the model).
+        self.return_stats = ValueNorm().to(self.device) if self._advantage_scale == "returns" else None
         self.rollout_buffer = TeamRolloutBuffer(
             self.n_steps,
             self.observation_space,  # type: ignore[arg-type]
@@ -249,6 +271,11 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
             if isinstance(self.clip_range_vf, (float, int)):
                 assert self.clip_range_vf > 0, "`clip_range_vf` must be positive; pass None to deactivate value clipping."
             self.clip_range_vf = FloatSchedule(self.clip_range_vf)
+
+    @property
+    def _advantage_scale(self) -> str:
+        """``normalize_advantage`` as one of ``"minibatch"``, ``"none"``, ``"returns"``."""
+        return _ADVANTAGE_SCALES[self.normalize_advantage]
 
     @property
     def uses_critic(self) -> bool:
@@ -497,6 +524,11 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         if value_norm is not None:
             # The statistics include this rollout's targets before the value head learns them (MAPPO's order).
             value_norm.update(self.rollout_buffer.returns)
+        advantage_scale = self._advantage_scale
+        return_std = 1.0
+        if self.return_stats is not None:
+            self.return_stats.update(self.rollout_buffer.returns)
+            return_std = float(self.return_stats.running_var.clamp_min(self.return_stats.epsilon).sqrt())
         continue_training = True
         loss = th.zeros(())
         # Critic warm-up: the rollouts up to critic_warmup team-steps train Q and V only (the actor's terms off).
@@ -506,8 +538,10 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
             for data in self.rollout_buffer.get(self.batch_size):
                 values, log_prob, entropy = self.policy.evaluate_actions(data.observations, data.actions, data.action_masks)
                 advantages = data.advantages  # (B, L), detached: computed from the rollout
-                if self.normalize_advantage and advantages.numel() > 1:
+                if advantage_scale == "minibatch" and advantages.numel() > 1:
                     advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
+                elif advantage_scale == "returns":
+                    advantages = advantages / return_std
 
                 # eq. 14: one ratio per token, the surrogate averaged over T·n·d tokens
                 ratio = th.exp(log_prob - data.old_log_prob)
@@ -569,6 +603,8 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
             self.logger.record("train/actor_on", float(actor_on))
         self.logger.record("train/advantage_mean", float(np.mean(advantages_all)))
         self.logger.record("train/advantage_std", float(np.std(advantages_all)))
+        if self.return_stats is not None:
+            self.logger.record("train/advantage_scale", return_std)
         if value_norm is not None:
             self.logger.record("train/value_norm_mean", float(value_norm.running_mean))
             self.logger.record("train/value_norm_std", float(value_norm.running_var.sqrt()))
@@ -598,6 +634,8 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         state_dicts = ["policy", "policy.optimizer"]
         if self.uses_critic:
             state_dicts += ["critic", "critic_target", "critic_optimizer"]
+        if self._advantage_scale == "returns":
+            state_dicts.append("return_stats")
         return state_dicts, []
 
     def learn(  # type: ignore[override]
