@@ -1,0 +1,180 @@
+"""``python -m sb3_ma2dbt.benchmarks.escort_summary``: every escort-learning page of one level in one table.
+
+Each page written by :mod:`sb3_ma2dbt.benchmarks.escort_learning` keeps its raw curves in a JSON beside it
+(``docs/results/escort_learning*.json``). This script reads them all and writes one row per page for a level:
+the settings that differ between the pages, the warm start if any, budget and seeds, and the level's goal
+metric (recon: success; the jamming levels and the full mission: completion) of
+
+- the **final** policy (sampled, held-out evaluation seeds), and
+- the **best checkpoint on validation** (pages run with ``--validation-episodes``): each seed's point chosen on
+  the validation seeds, reported on the held-out seeds the choice never saw,
+
+each as the mean over training seeds ± the half-width of the 95% Student-t interval, with the issue's goal
+beside them. Nothing is trained; the table is as good as the pages it reads, and says which page each row is.
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import inspect
+import json
+import pathlib
+from collections import Counter
+from typing import Any
+
+import numpy as np
+
+from sb3_ma2dbt.benchmarks.escort_learning import GOALS, LEVELS, METRICS, best_point, t_interval
+from sb3_ma2dbt.common.save_util import write_atomic
+
+DEFAULT_PAGES = "docs/results/escort_learning*.json"
+
+
+def _cell(values: list[float]) -> str:
+    """``mean ± half-width`` (just the mean for one seed)."""
+    mean, half = t_interval(values)
+    return f"{mean:.2f} ± {half:.2f}" if np.isfinite(half) else f"{mean:.2f}"
+
+
+def _setting_text(key: str, value: Any) -> str:
+    return f"`{key}={value!r}`"
+
+
+def _defaults() -> dict[str, Any]:
+    """MA2DBT's constructor defaults (what a page's run used for every key it did not set)."""
+    from sb3_ma2dbt import MA2DBT
+
+    params = inspect.signature(MA2DBT.__init__).parameters.values()
+    return {p.name: p.default for p in params if p.default is not inspect.Parameter.empty}
+
+
+def page_row(path: pathlib.Path, level: str) -> dict[str, Any] | None:
+    """The summary of one page's runs on ``level`` (None when the page has none).
+
+    :param path: the page's JSON (``{"runs": [...], "references": {...}}``)
+    :param level: the level
+    :return: ``page``, ``hyperparams``, ``env_kwargs``, ``warm_start``, ``budget``, ``seeds``, ``final`` (one goal
+        value per seed), ``best`` (the same at the validation choice, or None), ``references``
+    """
+    data = json.loads(path.read_text())
+    runs = sorted((r for r in data.get("runs", []) if r.get("level") == level), key=lambda r: r["seed"])
+    if not runs:
+        return None
+    key = GOALS[level][0]
+    with_validation = all("validation" in row for r in runs for row in r["curve"])
+    best = [r["curve"][best_point(r["curve"], level)]["sampled"][key] for r in runs] if with_validation else None
+    return {
+        "page": path.with_suffix(".md").name,
+        # Every key a run set, n_envs with them (it is a setting of the run, not of MA2DBT).
+        "hyperparams": {**runs[0]["hyperparams"], "n_envs": runs[0].get("n_envs")},
+        "env_kwargs": runs[0].get("env_kwargs", {}),
+        "warm_start": bool(runs[0].get("warm_start_result")),
+        "budgets": sorted({int(r["curve"][-1]["team_steps"]) for r in runs}),
+        "seeds": [r["seed"] for r in runs],
+        "final": [r["curve"][-1]["sampled"][key] for r in runs],
+        "best": best,
+        "references": data.get("references", {}).get(level, {}),
+    }
+
+
+def _setting(row: dict[str, Any], key: str, defaults: dict[str, Any]) -> Any:
+    """The value a page's runs used for ``key``: set on the page, else MA2DBT's default."""
+    return row["hyperparams"].get(key, defaults.get(key, "<default>"))
+
+
+def _shared_settings(rows: list[dict[str, Any]], defaults: dict[str, Any]) -> dict[str, Any]:
+    """Each setting's value on most pages (more than half), where that differs from MA2DBT's default."""
+    shared: dict[str, Any] = {}
+    for k in sorted({k for row in rows for k in row["hyperparams"]}):
+        counts = Counter(repr(_setting(row, k, defaults)) for row in rows)
+        value, n = counts.most_common(1)[0]
+        if n > len(rows) / 2 and value != repr(defaults.get(k, "<default>")):
+            shared[k] = next(_setting(row, k, defaults) for row in rows if repr(_setting(row, k, defaults)) == value)
+    return shared
+
+
+def render(rows: list[dict[str, Any]], level: str, command: str) -> str:
+    """The summary page.
+
+    :param rows: :func:`page_row` results
+    :param level: the level
+    :param command: the command that wrote the page
+    :return: the page (Markdown)
+    """
+    key, goal, goal_budget = GOALS[level]
+    defaults = _defaults()
+    shared = _shared_settings(rows, defaults)
+    goal_text = f"≥ {goal}" if goal is not None else "≥ 80% of the scripted policy's"
+    lines = [
+        f"# MA2DBT on the escort's `{level}` level: every measured configuration",
+        "",
+        f"Produced by `{command}` from the escort-learning pages' JSON files (nothing trained here).",
+        "",
+        f"One row per page of `python -m sb3_ma2dbt.benchmarks.escort_learning` with runs on `{level}`. Column "
+        f"*{METRICS[key]}*: the level's goal metric of the sampled policy on held-out evaluation seeds, mean over "
+        "training seeds ± the half-width of the 95% t-interval (one seed: the value alone). *Final*: the policy at "
+        "the end of training. *Best on validation*: per seed the evaluation point that scored best on the "
+        "validation seeds, reported on the held-out seeds (pages run without validation seeds: –). "
+        f"Goal (issue 14): {METRICS[key]} {goal_text} within {goal_budget:,} team-steps.",
+        "",
+        "Settings most pages share where they differ from MA2DBT's constructor defaults (a row lists only the "
+        "settings in which it differs from these): "
+        + (", ".join(_setting_text(k, v) for k, v in shared.items()) or "none")
+        + ". *env*: the page's env keywords besides `max_cycles`.",
+        "",
+        f"| page | differs | warm start | team-steps | seeds | final {METRICS[key]} | best on validation |",
+        "|---|---|---|---:|---:|---:|---:|",
+    ]
+
+    def order(row: dict[str, Any]) -> tuple[float, float]:
+        best = t_interval(row["best"])[0] if row["best"] else -np.inf
+        return (-best, -t_interval(row["final"])[0])
+
+    for row in sorted(rows, key=order):
+        differs = [
+            _setting_text(k, _setting(row, k, defaults))
+            for k in sorted({*row["hyperparams"], *shared})
+            if repr(_setting(row, k, defaults)) != repr(shared.get(k, defaults.get(k, "<default>")))
+        ]
+        differs += ["env " + _setting_text(k, v) for k, v in sorted(row["env_kwargs"].items()) if k != "max_cycles"]
+        budgets = "/".join(f"{b:,}" for b in row["budgets"])
+        best = _cell(row["best"]) if row["best"] else "–"
+        lines.append(
+            f"| [{row['page']}]({row['page']}) | {', '.join(differs) or '–'} | {'yes' if row['warm_start'] else 'no'} "
+            f"| {budgets} | {len(row['seeds'])} | {_cell(row['final'])} | {best} |"
+        )
+    refs = next((row["references"] for row in rows if row["references"]), {})
+    if refs:
+        ref_text = ", ".join(f"{name} {np.mean(values[key]):.2f}" for name, values in refs.items() if key in values)
+        lines += ["", f"References on the same evaluation seeds (mean over episodes): {ref_text}."]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Parse arguments, read the pages, write the summary.
+
+    :param argv: command-line arguments (default: ``sys.argv[1:]``)
+    """
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--level", choices=LEVELS, default="recon", help="the level to summarise")
+    parser.add_argument("--pages", default=DEFAULT_PAGES, help="glob of the escort-learning JSON files to read")
+    parser.add_argument("--out", default=None, help="the page (default: docs/results/escort_learning_summary_<level>.md)")
+    args = parser.parse_args(argv)
+    paths = sorted(pathlib.Path(p) for p in glob.glob(args.pages))
+    rows = [row for row in (page_row(p, args.level) for p in paths) if row is not None]
+    if not rows:
+        raise SystemExit(f"no escort-learning page in {args.pages!r} has runs on level {args.level!r}")
+    out = pathlib.Path(args.out or f"docs/results/escort_learning_summary_{args.level}.md")
+    command = f"python -m sb3_ma2dbt.benchmarks.escort_summary --level {args.level}"
+    if args.pages != DEFAULT_PAGES:
+        command += f" --pages '{args.pages}'"
+    if args.out is not None:
+        command += f" --out {args.out}"
+    page = render(rows, args.level, command)
+    write_atomic(out, page)
+    print(page)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,73 @@
+"""``benchmarks.escort_summary``: the table over escort-learning pages, checked on hand-made pages."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from sb3_ma2dbt.benchmarks import escort_summary
+
+
+def _row(steps: int, held: float, validation: float | None) -> dict:
+    row = {"team_steps": steps, "sampled": {"success": held}, "deterministic": {"success": 0.0}}
+    if validation is not None:
+        row["validation"] = {"success": validation}
+    return row
+
+
+def _run(seed: int, curve: list[tuple[float, float | None]], hyperparams: dict, level: str = "recon") -> dict:
+    rows = [_row(20_000 * (i + 1), held, val) for i, (held, val) in enumerate(curve)]
+    return {"level": level, "seed": seed, "n_envs": 8, "hyperparams": hyperparams, "env_kwargs": {}, "curve": rows}
+
+
+def _page(tmp_path, name: str, runs: list[dict]) -> None:
+    refs = {"recon": {"random": {"success": [0.0, 0.0]}, "scripted": {"success": [1.0, 0.5]}}}
+    (tmp_path / f"{name}.json").write_text(json.dumps({"runs": runs, "references": refs}))
+
+
+def _cell(values: list[float]) -> str:
+    # mean ± t_{0.975, n-1} s / sqrt(n), by hand (t quantiles for 2 and 1 degrees of freedom from tables)
+    n = len(values)
+    mean = sum(values) / n
+    s = math.sqrt(sum((v - mean) ** 2 for v in values) / (n - 1))
+    t = {2: 12.7062047, 3: 4.30265273}[n]
+    return f"{mean:.2f} ± {t * s / math.sqrt(n):.2f}"
+
+
+def test_rows_report_the_final_and_the_validation_choice_on_held_out_seeds(tmp_path, capsys):
+    base = {"ent_coef": 0.003, "n_steps": 128}
+    # The validation choice is point 1 for seeds 0 and 1 (held-out 0.6, 0.9), although the held-out peak is elsewhere.
+    _page(
+        tmp_path,
+        "escort_learning_a",
+        [
+            _run(0, [(0.95, 0.1), (0.6, 0.8), (0.2, 0.8)], base),
+            _run(1, [(0.1, 0.2), (0.9, 0.9), (0.99, 0.3)], base),
+            _run(2, [(0.5, 0.7), (0.1, 0.1), (0.4, 0.0)], base),
+        ],
+    )
+    # No validation seeds; one setting differs; a level the summary does not ask for is left out.
+    other = {**base, "max_grad_norm": 0.5}
+    runs_b = [_run(0, [(0.3, None), (0.7, None)], other), _run(1, [(0.2, None), (0.5, None)], other)]
+    _page(tmp_path, "escort_learning_b", runs_b)
+    _page(tmp_path, "escort_learning_c", [_run(0, [(0.3, None)], base, level="jam3")])
+    out = tmp_path / "summary.md"
+    escort_summary.main(["--pages", str(tmp_path / "escort_learning*.json"), "--out", str(out)])
+    page = out.read_text()
+    assert page == capsys.readouterr().out.rstrip("\n") + "\n"
+    rows = [line for line in page.splitlines() if line.startswith("| [")]
+    assert len(rows) == 2  # page c has no recon runs
+    a, b = rows  # a first: it has a validation choice
+    assert a.startswith("| [escort_learning_a.md](escort_learning_a.md) | – | no | 60,000 | 3 |")
+    assert a.endswith(f"| {_cell([0.2, 0.99, 0.4])} | {_cell([0.6, 0.9, 0.5])} |")
+    assert "`max_grad_norm=0.5`" in b and b.endswith(f"| {_cell([0.7, 0.5])} | – |")
+    assert "`ent_coef=0.003`" in page.split("| page |")[0]  # shared by both pages, said once above the table
+    assert "random 0.00, scripted 0.75" in page
+
+
+def test_no_page_for_the_level_is_one_clear_error(tmp_path):
+    _page(tmp_path, "escort_learning_c", [_run(0, [(0.3, None)], {}, level="jam3")])
+    with pytest.raises(SystemExit, match="has runs on level 'recon'"):
+        escort_summary.main(["--pages", str(tmp_path / "*.json"), "--out", str(tmp_path / "s.md")])
