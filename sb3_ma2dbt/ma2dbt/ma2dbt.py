@@ -118,6 +118,11 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         warms up again) during which an update trains the Q critic and the value head only: the policy-gradient
         and entropy terms are off, so the actor stays near its initial policy while Q learns (0: none, the
         paper's schedule; only with a Q baseline)
+    :param critic_epochs: passes of the Q critic over each rollout (one critic step per minibatch of
+        ``batch_size``; None: one step beside every actor step, i.e. ``n_epochs`` passes, the paper's schedule).
+        Passes beyond the actor's (more than ``n_epochs``, or those left after a ``target_kl`` stop) run after the
+        actor's epochs, on the rollout's fixed TD(λ) targets; fewer stop the critic's steps after that many epochs
+        (beyond the paper; only with a Q baseline)
     :param critic_kwargs: ``d_model`` and ``n_layers`` of the critic
     :param stats_window_size: episodes averaged in the rollout logs
     :param tensorboard_log: tensorboard log folder (None: none)
@@ -158,6 +163,7 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         critic_lambda: float = 0.8,
         critic_tau: float = 0.01,
         critic_warmup: int = 0,
+        critic_epochs: int | None = None,
         critic_kwargs: dict[str, Any] | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -196,6 +202,8 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
             raise ValueError(
                 f"normalize_advantage must be True, False, 'minibatch', 'none' or 'returns', got {normalize_advantage!r}."
             )
+        if critic_epochs is not None and (critic_epochs < 1 or baseline == "gae"):
+            raise ValueError(f"critic_epochs must be ≥ 1 and needs a Q baseline (baseline={baseline!r}), got {critic_epochs}.")
         if batch_size < 1 or n_steps < 1 or n_epochs < 1:
             raise ValueError(f"batch_size, n_steps and n_epochs must be ≥ 1, got {batch_size}, {n_steps}, {n_epochs}.")
         super().__init__(
@@ -237,6 +245,7 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         self.critic_lambda = critic_lambda
         self.critic_tau = critic_tau
         self.critic_warmup = critic_warmup
+        self.critic_epochs = critic_epochs
         self.critic_kwargs = dict(critic_kwargs or {})
         self.state_dim: int | None = None
         self.state_source: str | None = None
@@ -533,6 +542,8 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         loss = th.zeros(())
         # Critic warm-up: the rollouts up to critic_warmup team-steps train Q and V only (the actor's terms off).
         actor_on = self.critic is None or self.num_timesteps > self.critic_warmup
+        critic_epochs = 0 if self.critic is None else (self.n_epochs if self.critic_epochs is None else self.critic_epochs)
+        n_epochs_done = 0
         for epoch in range(self.n_epochs):
             approx_kl_divs, joint_kl_divs = [], []
             for data in self.rollout_buffer.get(self.batch_size):
@@ -581,11 +592,17 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
                 loss.backward()
                 th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
                 self.policy.optimizer.step()
-                if self.critic is not None:
+                if self.critic is not None and epoch < critic_epochs:
                     critic_losses.append(self._critic_step(data))
             self._n_updates += 1
+            n_epochs_done = epoch + 1
             if not continue_training:
                 break
+        # critic_epochs set: the critic's remaining passes (beyond n_epochs, or after a target_kl stop) on the same
+        # fixed targets, the actor done. Unset, the critic stops with the actor (one step beside each actor step).
+        for _ in range(n_epochs_done, critic_epochs if self.critic_epochs is not None else 0):
+            for data in self.rollout_buffer.get(self.batch_size):
+                critic_losses.append(self._critic_step(data))
 
         explained_var = explained_variance(self.rollout_buffer.values.flatten(), self.rollout_buffer.returns.flatten())
         self.logger.record("train/entropy_loss", np.mean(entropy_losses))
