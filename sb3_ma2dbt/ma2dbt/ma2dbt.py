@@ -123,6 +123,12 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         Passes beyond the actor's (more than ``n_epochs``, or those left after a ``target_kl`` stop) run after the
         actor's epochs, on the rollout's fixed TD(λ) targets; fewer stop the critic's steps after that many epochs
         (beyond the paper; only with a Q baseline)
+    :param critic_value_norm: the Q critic predicts standardised values: its TD(λ) targets are standardised by
+        running moments of every target so far (MAPPO's value normalisation applied to Q,
+        :class:`~sb3_ma2dbt.common.value_norm.ValueNorm`, saved with the model as ``q_norm``), and its outputs are
+        mapped back to return units wherever Q is used (the advantages, the bootstrap of the targets). On envs with
+        large returns the raw targets make the critic's MSE and its clipped gradients large (beyond the paper;
+        only with a Q baseline)
     :param critic_kwargs: ``d_model`` and ``n_layers`` of the critic
     :param stats_window_size: episodes averaged in the rollout logs
     :param tensorboard_log: tensorboard log folder (None: none)
@@ -164,6 +170,7 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         critic_tau: float = 0.01,
         critic_warmup: int = 0,
         critic_epochs: int | None = None,
+        critic_value_norm: bool = False,
         critic_kwargs: dict[str, Any] | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -204,6 +211,8 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
             )
         if critic_epochs is not None and (critic_epochs < 1 or baseline == "gae"):
             raise ValueError(f"critic_epochs must be ≥ 1 and needs a Q baseline (baseline={baseline!r}), got {critic_epochs}.")
+        if critic_value_norm and baseline == "gae":
+            raise ValueError("critic_value_norm normalises the Q critic's targets, which baseline='gae' does not have.")
         if batch_size < 1 or n_steps < 1 or n_epochs < 1:
             raise ValueError(f"batch_size, n_steps and n_epochs must be ≥ 1, got {batch_size}, {n_steps}, {n_epochs}.")
         super().__init__(
@@ -246,6 +255,7 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         self.critic_tau = critic_tau
         self.critic_warmup = critic_warmup
         self.critic_epochs = critic_epochs
+        self.critic_value_norm = critic_value_norm
         self.critic_kwargs = dict(critic_kwargs or {})
         self.state_dim: int | None = None
         self.state_source: str | None = None
@@ -302,6 +312,7 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         falls back to the flat joint observation (``state_source == "obs"``, said once at ``verbose ≥ 1``).
         """
         self.critic: TokenQCritic | None = None
+        self.q_norm: ValueNorm | None = None
         self.critic_target: TokenQCritic | None = None
         self.critic_optimizer: th.optim.Optimizer | None = None
         if not self.uses_critic:
@@ -329,6 +340,7 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         self.critic_target.load_state_dict(self.critic.state_dict())
         self.critic_target.requires_grad_(False)
         self.critic_optimizer = th.optim.Adam(self.critic.parameters(), lr=self.critic_learning_rate)
+        self.q_norm = ValueNorm().to(self.device) if self.critic_value_norm else None
 
     def _find_state(self, env: VecEnv | None) -> tuple[str, int]:
         """Where the critic's state comes from: ``("state", dim)`` or the fallback ``("obs", n · obs_dim)``."""
@@ -492,19 +504,20 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         values, tokens, probs = self.policy.token_probs(
             flat(buffer.observations), flat(buffer.actions), flat(buffer.action_masks)
         )
-        q = self.critic(states, tokens)  # (T·E, L, m_max)
+        q = self._q_units(self.critic(states, tokens))  # (T·E, L, m_max)
 
         # TD(λ) targets on the taken joint actions, from the target network (COMA; our choice over eq. 22's form).
         next_tokens = self.policy.actions_to_tokens(next_actions)
-        last_q = self.critic_target.joint_q(th.as_tensor(self._last_states, device=self.device), next_tokens)  # (E,)
-        q_target = self.critic_target.joint_q(states, tokens).reshape(steps, n_envs)
+        last_states = th.as_tensor(self._last_states, device=self.device)
+        last_q = self._q_units(self.critic_target.joint_q(last_states, next_tokens))  # (E,)
+        q_target = self._q_units(self.critic_target.joint_q(states, tokens)).reshape(steps, n_envs)
         next_q = th.cat([q_target[1:], last_q.unsqueeze(0)], dim=0)  # (T, E): Q̂(s_{t+1}, a_{t+1})
         dones = np.concatenate([buffer.episode_starts[1:], np.asarray(last_dones, dtype=np.float32)[None]], axis=0)
         rewards = th.as_tensor(buffer.rewards.mean(-1), device=self.device)  # team reward (+ time-limit bootstrap)
         targets = td_lambda_targets(rewards, next_q, th.as_tensor(dones, device=self.device), self.gamma, self.critic_lambda)
         buffer.critic_targets = targets.cpu().numpy().astype(np.float32)
 
-        q_joint = self.critic.joint_q(states, tokens)  # (T·E,)
+        q_joint = self._q_units(self.critic.joint_q(states, tokens))  # (T·E,)
         outputs = CriticOutputs(
             q=q, q_joint=q_joint, probs=probs, tokens=tokens, values=values, token_agent=self.policy.tok_agent
         )
@@ -512,11 +525,29 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         buffer.token_advantages = advantages.reshape(steps, n_envs, -1).cpu().numpy().astype(np.float32)
         self._q_explained_variance = explained_variance(q_joint.cpu().numpy(), targets.reshape(-1).cpu().numpy())
 
+    def _q_units(self, q: th.Tensor) -> th.Tensor:
+        """The critic's output in return units (``critic_value_norm``: de-standardised; otherwise as it is)."""
+        return q if self.q_norm is None else self.q_norm.denormalize(q)
+
     # ------------------------------------------------------------------ update
     def _value_loss(self, returns: th.Tensor, values_pred: th.Tensor) -> th.Tensor:
         if self.value_loss == "huber":
             return F.huber_loss(values_pred, returns, delta=self.huber_delta)
         return F.mse_loss(values_pred, returns)
+
+    def _update_statistics(self) -> float:
+        """Fold this rollout's targets into the running statistics, before anything learns them (MAPPO's order).
+
+        :return: the returns' running std (``normalize_advantage="returns"``; 1.0 otherwise)
+        """
+        if self.policy.use_value_norm:
+            self.policy.value_norm.update(self.rollout_buffer.returns)
+        if self.q_norm is not None:
+            self.q_norm.update(self.rollout_buffer.critic_targets)
+        if self.return_stats is None:
+            return 1.0
+        self.return_stats.update(self.rollout_buffer.returns)
+        return float(self.return_stats.running_var.clamp_min(self.return_stats.epsilon).sqrt())
 
     def train(self) -> None:
         """One PPO update on the rollout: the per-token clipped surrogate of eq. 14, entropy, value loss."""
@@ -530,14 +561,8 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         critic_losses: list[float] = []
         advantages_all = self.rollout_buffer.token_advantages
         value_norm = self.policy.value_norm if self.policy.use_value_norm else None
-        if value_norm is not None:
-            # The statistics include this rollout's targets before the value head learns them (MAPPO's order).
-            value_norm.update(self.rollout_buffer.returns)
+        return_std = self._update_statistics()
         advantage_scale = self._advantage_scale
-        return_std = 1.0
-        if self.return_stats is not None:
-            self.return_stats.update(self.rollout_buffer.returns)
-            return_std = float(self.return_stats.running_var.clamp_min(self.return_stats.epsilon).sqrt())
         continue_training = True
         loss = th.zeros(())
         # Critic warm-up: the rollouts up to critic_warmup team-steps train Q and V only (the actor's terms off).
@@ -639,7 +664,8 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         """
         assert self.critic is not None and self.critic_target is not None and self.critic_optimizer is not None
         q_taken = self.critic.taken(data.states, self.policy.actions_to_tokens(data.actions))  # (B, L)
-        critic_loss = F.mse_loss(q_taken, data.critic_targets.unsqueeze(-1).expand_as(q_taken))
+        targets = data.critic_targets if self.q_norm is None else self.q_norm.normalize(data.critic_targets)
+        critic_loss = F.mse_loss(q_taken, targets.unsqueeze(-1).expand_as(q_taken))
         self.critic_optimizer.zero_grad()
         critic_loss.backward()
         th.nn.utils.clip_grad_norm_(self.critic.parameters(), self.max_grad_norm)
@@ -653,6 +679,8 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
             state_dicts += ["critic", "critic_target", "critic_optimizer"]
         if self._advantage_scale == "returns":
             state_dicts.append("return_stats")
+        if self.uses_critic and self.critic_value_norm:
+            state_dicts.append("q_norm")
         return state_dicts, []
 
     def learn(  # type: ignore[override]
