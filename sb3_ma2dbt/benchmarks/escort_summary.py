@@ -54,8 +54,9 @@ def page_row(path: pathlib.Path, level: str) -> dict[str, Any] | None:
 
     :param path: the page's JSON (``{"runs": [...], "references": {...}}``)
     :param level: the level
-    :return: ``page``, ``hyperparams``, ``env_kwargs``, ``warm_start``, ``budget``, ``seeds``, ``final`` (one goal
-        value per seed), ``best`` (the same at the validation choice, or None), ``references``
+    :return: ``page``, ``hyperparams`` (with ``n_envs``), ``env_kwargs``, ``warm_start``, ``budgets`` (the
+        runs' final team-steps), ``seeds``, ``final`` (one goal value per seed), ``best`` (the same at the validation
+        choice, or None), ``references``
     """
     data = json.loads(path.read_text())
     runs = sorted((r for r in data.get("runs", []) if r.get("level") == level), key=lambda r: r["seed"])
