@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 
+import numpy as np
 import pytest
 
 from sb3_ma2dbt.benchmarks import escort_summary
@@ -71,3 +72,24 @@ def test_no_page_for_the_level_is_one_clear_error(tmp_path):
     _page(tmp_path, "escort_learning_c", [_run(0, [(0.3, None)], {}, level="jam3")])
     with pytest.raises(SystemExit, match="has runs on level 'recon'"):
         escort_summary.main(["--pages", str(tmp_path / "*.json"), "--out", str(tmp_path / "s.md")])
+
+
+def test_compare_gives_curve_means_steadiness_and_welchs_interval(tmp_path, capsys):
+    from scipy import stats
+
+    # Held-out success per evaluation point; the first (untrained) point is left out of a curve's mean.
+    curves_a = {0: [0.0, 0.5, 0.7], 1: [0.1, 0.2, 0.2], 2: [0.0, 0.9, 0.5]}
+    curves_b = {0: [0.0, 0.1, 0.3], 1: [0.0, 0.4, 0.4]}
+    for name, curves in (("a", curves_a), ("b", curves_b)):
+        _page(tmp_path, name, [_run(seed, [(v, None) for v in values], {}) for seed, values in curves.items()])
+    escort_summary.main(["--compare", str(tmp_path / "a.json"), str(tmp_path / "b.json")])
+    out = capsys.readouterr().out
+    assert "a.json: 3 seeds, mean success over the curve 0.500 (per seed 0: 0.600, 1: 0.200, 2: 0.700)" in out
+    # mean |change|: seed 0 (0.5 + 0.2) / 2, seed 1 (0.1 + 0) / 2, seed 2 (0.9 + 0.4) / 2 -> 2.1 / 6
+    assert "mean |change| between points 0.350" in out
+    a, b = [0.6, 0.2, 0.7], [0.2, 0.4]
+    va, vb = np.var(a, ddof=1) / 3, np.var(b, ddof=1) / 2  # Welch-Satterthwaite by hand
+    df = (va + vb) ** 2 / (va**2 / 2 + vb**2 / 1)
+    half = stats.t.ppf(0.975, df) * math.sqrt(va + vb)
+    diff = np.mean(a) - np.mean(b)
+    assert f"A - B: {diff:+.3f}, Welch 95% interval [{diff - half:.3f}, {diff + half:.3f}]" in out

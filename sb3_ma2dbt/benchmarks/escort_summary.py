@@ -11,6 +11,10 @@ metric (recon: success; the jamming levels and the full mission: completion) of
 
 each as the mean over training seeds ± the half-width of the 95% Student-t interval, with the issue's goal
 beside them. Nothing is trained; the table is as good as the pages it reads, and says which page each row is.
+
+``--compare A.json B.json`` prints instead, for two pages, each seed's mean goal metric over its evaluation points
+after the first (the area under its held-out curve, divided by the points) and its steadiness (the mean absolute
+change between consecutive points), and the difference of the two pages' mean areas with Welch's 95% interval.
 """
 
 from __future__ import annotations
@@ -25,16 +29,10 @@ from typing import Any
 
 import numpy as np
 
-from sb3_ma2dbt.benchmarks.escort_learning import GOALS, LEVELS, METRICS, best_point, t_interval
+from sb3_ma2dbt.benchmarks.escort_learning import GOALS, LEVELS, METRICS, _cell, best_point, t_interval
 from sb3_ma2dbt.common.save_util import write_atomic
 
 DEFAULT_PAGES = "docs/results/escort_learning*.json"
-
-
-def _cell(values: list[float]) -> str:
-    """``mean ± half-width`` (just the mean for one seed)."""
-    mean, half = t_interval(values)
-    return f"{mean:.2f} ± {half:.2f}" if np.isfinite(half) else f"{mean:.2f}"
 
 
 def _setting_text(key: str, value: Any) -> str:
@@ -152,6 +150,55 @@ def render(rows: list[dict[str, Any]], level: str, command: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+def curve_stats(path: pathlib.Path, level: str) -> dict[int, tuple[float, float]]:
+    """Per seed: the mean held-out goal metric over the evaluation points after the untrained one, and the mean
+    absolute change between consecutive points.
+
+    :param path: a page's JSON
+    :param level: the level
+    :return: seed → (curve mean, mean |change|)
+    """
+    key = GOALS[level][0]
+    stats: dict[int, tuple[float, float]] = {}
+    for run in json.loads(path.read_text()).get("runs", []):
+        if run.get("level") == level:
+            values = np.array([row["sampled"][key] for row in run["curve"]])
+            stats[run["seed"]] = (float(values[1:].mean()), float(np.abs(np.diff(values)).mean()))
+    if not stats:
+        raise SystemExit(f"{path} has no runs on level {level!r}")
+    return dict(sorted(stats.items()))
+
+
+def compare(first: pathlib.Path, second: pathlib.Path, level: str) -> str:
+    """Two pages' curves side by side: per-seed curve means and steadiness, and the difference of the mean curve
+    means with Welch's 95% interval.
+
+    :param first: page A's JSON
+    :param second: page B's JSON
+    :param level: the level
+    :return: the text printed
+    """
+    from scipy import stats
+
+    key = GOALS[level][0]
+    lines, areas = [], []
+    for path in (first, second):
+        per_seed = curve_stats(path, level)
+        area = np.array([a for a, _ in per_seed.values()])
+        areas.append(area)
+        seeds = ", ".join(f"{seed}: {a:.3f}" for seed, (a, _) in per_seed.items())
+        steady = np.mean([d for _, d in per_seed.values()])
+        lines.append(
+            f"{path.name}: {len(area)} seeds, mean {METRICS[key]} over the curve {area.mean():.3f} (per seed {seeds}); "
+            f"mean |change| between points {steady:.3f}"
+        )
+    if min(len(a) for a in areas) >= 2:
+        test = stats.ttest_ind(areas[0], areas[1], equal_var=False)
+        ci = test.confidence_interval(0.95)
+        lines.append(f"A - B: {areas[0].mean() - areas[1].mean():+.3f}, Welch 95% interval [{ci.low:.3f}, {ci.high:.3f}]")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> None:
     """Parse arguments, read the pages, write the summary.
 
@@ -161,7 +208,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--level", choices=LEVELS, default="recon", help="the level to summarise")
     parser.add_argument("--pages", default=DEFAULT_PAGES, help="glob of the escort-learning JSON files to read")
     parser.add_argument("--out", default=None, help="the page (default: docs/results/escort_learning_summary_<level>.md)")
+    parser.add_argument("--compare", nargs=2, metavar=("A", "B"), help="print two pages' curve statistics instead")
     args = parser.parse_args(argv)
+    if args.compare:
+        print(compare(pathlib.Path(args.compare[0]), pathlib.Path(args.compare[1]), args.level))
+        return
     paths = sorted(pathlib.Path(p) for p in glob.glob(args.pages))
     rows = [row for row in (page_row(p, args.level) for p in paths) if row is not None]
     if not rows:

@@ -625,7 +625,7 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
                 break
         # critic_epochs set: the critic's remaining passes (beyond n_epochs, or after a target_kl stop) on the same
         # fixed targets, the actor done. Unset, the critic stops with the actor (one step beside each actor step).
-        for _ in range(n_epochs_done, critic_epochs if self.critic_epochs is not None else 0):
+        for _ in range(n_epochs_done, self.critic_epochs or 0):  # set only with a Q baseline (checked at construction)
             for data in self.rollout_buffer.get(self.batch_size):
                 critic_losses.append(self._critic_step(data))
 
