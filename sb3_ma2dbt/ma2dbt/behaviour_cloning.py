@@ -25,6 +25,7 @@ import numpy as np
 import torch as th
 
 from sb3_ma2dbt.common.evaluation import Actor, ModelActor, env_action_masks, evaluate_actor
+from sb3_ma2dbt.common.optim import make_optimizer
 
 
 @dataclass
@@ -223,7 +224,7 @@ def behaviour_clone(
     if value_norm is not None:
         value_norm.update(returns)
         returns = value_norm.normalize(returns)
-    optimizer = th.optim.Adam(policy.parameters(), lr=learning_rate)
+    optimizer = make_optimizer(th.optim.Adam, policy.parameters(), learning_rate)
     generator = np.random.default_rng(seed)
     history = []
     policy.set_training_mode(True)

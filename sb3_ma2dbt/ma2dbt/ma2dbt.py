@@ -24,6 +24,7 @@ from sb3_ma2dbt.common.team_policies import team_spaces
 from sb3_ma2dbt.ma2dbt.policies import TeamTransformerPolicy
 from sb3_ma2dbt.common.team_algorithm import TeamAlgorithm
 from sb3_ma2dbt.common.value_norm import ValueNorm
+from sb3_ma2dbt.common.optim import make_optimizer
 from sb3_ma2dbt.ma2dbt.policies import MlpPolicy
 
 __all__ = ["DEFAULT_TOTAL_TIMESTEPS", "MA2DBT"]
@@ -339,7 +340,7 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         self.critic_target = make()
         self.critic_target.load_state_dict(self.critic.state_dict())
         self.critic_target.requires_grad_(False)
-        self.critic_optimizer = th.optim.Adam(self.critic.parameters(), lr=self.critic_learning_rate)
+        self.critic_optimizer = make_optimizer(th.optim.Adam, self.critic.parameters(), self.critic_learning_rate)
         self.q_norm = ValueNorm().to(self.device) if self.critic_value_norm else None
 
     def _find_state(self, env: VecEnv | None) -> tuple[str, int]:

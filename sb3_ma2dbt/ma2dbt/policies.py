@@ -37,6 +37,7 @@ from sb3_ma2dbt.common.masked_softmax import masked_log_softmax
 from sb3_ma2dbt.common.team_policies import TeamPredict, team_spaces
 from sb3_ma2dbt.common.transformer import Decoder, Encoder, TransformerConfig
 from sb3_ma2dbt.common.value_norm import ValueNorm
+from sb3_ma2dbt.common.optim import make_optimizer
 
 __all__ = ["DECISION_ORDERS", "MlpPolicy", "TeamTransformerPolicy"]
 
@@ -222,7 +223,7 @@ class TeamTransformerPolicy(TeamPredict, ActorCriticPolicy):
             nn.init.orthogonal_(self.value_head[2].weight, gain=1.0)
             nn.init.orthogonal_(self.action_head.weight, gain=0.01)
             nn.init.zeros_(self.action_head.bias)
-        self.optimizer = self.optimizer_class(self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)  # type: ignore[call-arg]
+        self.optimizer = make_optimizer(self.optimizer_class, self.parameters(), lr_schedule(1), self.optimizer_kwargs)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()

@@ -29,6 +29,7 @@ from torch import nn
 
 from sb3_ma2dbt.common.team_policies import TeamBasePolicy, mlp
 from sb3_ma2dbt.common.team_policies import team_spaces
+from sb3_ma2dbt.common.optim import make_optimizer
 
 __all__ = ["MADDPGPolicy", "MlpPolicy", "straight_through_gumbel"]
 
@@ -89,8 +90,12 @@ class MADDPGPolicy(TeamBasePolicy):
         self.critics_target = copy.deepcopy(self.critics)
         self.actors_target.requires_grad_(False)
         self.critics_target.requires_grad_(False)
-        self.actor_optimizer = self.optimizer_class(self.actors.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)  # type: ignore[call-arg]
-        self.critic_optimizer = self.optimizer_class(self.critics.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)  # type: ignore[call-arg]
+        self.actor_optimizer = make_optimizer(
+            self.optimizer_class, self.actors.parameters(), lr_schedule(1), self.optimizer_kwargs
+        )
+        self.critic_optimizer = make_optimizer(
+            self.optimizer_class, self.critics.parameters(), lr_schedule(1), self.optimizer_kwargs
+        )
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()

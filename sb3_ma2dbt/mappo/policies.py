@@ -29,6 +29,7 @@ from torch import nn
 from sb3_ma2dbt.common.team_policies import team_spaces
 from sb3_ma2dbt.common.team_policies import TeamBasePolicy, mlp
 from sb3_ma2dbt.common.value_norm import ValueNorm
+from sb3_ma2dbt.common.optim import make_optimizer
 
 __all__ = ["MAPPOPolicy", "MlpPolicy"]
 
@@ -92,7 +93,7 @@ class MAPPOPolicy(TeamBasePolicy):
                 for layer in linears:
                     nn.init.orthogonal_(layer.weight, gain=head_gain if layer is linears[-1] else np.sqrt(2))
                     nn.init.zeros_(layer.bias)
-        self.optimizer = self.optimizer_class(self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)  # type: ignore[call-arg]
+        self.optimizer = make_optimizer(self.optimizer_class, self.parameters(), lr_schedule(1), self.optimizer_kwargs)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
