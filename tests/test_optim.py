@@ -77,3 +77,13 @@ def test_mappo_and_maddpg_use_foreach_by_default():
     assert mappo.policy.optimizer.param_groups[0]["foreach"] is True
     assert maddpg.policy.actor_optimizer.param_groups[0]["foreach"] is True
     assert maddpg.policy.critic_optimizer.param_groups[0]["foreach"] is True
+
+
+def test_the_optimizer_benchmark_times_every_form_and_leaves_the_parameters_as_they_were():
+    from sb3_ma2dbt.benchmarks.optimizer_step import FORMS, time_steps
+
+    params = _params()
+    before = [p.detach().clone() for p in params]
+    times = time_steps(params, steps=2, repeats=2)
+    assert set(times) == set(FORMS) and all(t > 0 for t in times.values())
+    assert all(th.equal(p, q) for p, q in zip(params, before, strict=True))

@@ -2,9 +2,10 @@
 
 torch steps Adam one parameter tensor at a time on the CPU (its default picks the multi-tensor ``foreach`` form only
 when every parameter is on a GPU). The ``foreach`` form computes the same update, bitwise (``tests/test_optim.py``),
-in a few kernels over all tensors at once: MA2DBT's Adam step over its 95 parameter tensors (96k parameters) took
-5.2 ms per minibatch in the loop form and 2.9 ms with ``foreach`` on one thread (``docs/performance.md``). The
-``fused`` form is faster still but rounds differently, so it stays the user's choice
+in a few kernels over all tensors at once: MA2DBT's Adam step over its 95 parameter tensors (96k parameters) takes
+2.37 ms in the loop form and 1.40 ms with ``foreach`` on one thread, about 1 ms of a 115 ms minibatch update
+(``python -m sb3_ma2dbt.benchmarks.optimizer_step``, ``docs/results/optimizer_step.md``). The ``fused`` form is
+faster still but rounds differently, so it stays the user's choice
 (``policy_kwargs=dict(optimizer_kwargs=dict(fused=True))``).
 """
 
