@@ -50,16 +50,21 @@ def time_steps(params: list[th.nn.Parameter], steps: int, repeats: int) -> dict[
     :param params: the parameters (their ``.grad`` is set to fixed random values here)
     :param steps: timed steps per repeat
     :param repeats: turns per form
-    :return: form → median ms per step
+    :return: form → median ms per step (forms this torch cannot run left out)
     """
     generator = th.Generator().manual_seed(0)
     for p in params:
         p.grad = th.randn(p.shape, generator=generator)
     snapshot = [p.detach().clone() for p in params]
-    optimizers = {name: th.optim.Adam(params, lr=1e-4, eps=1e-5, **kw) for name, kw in FORMS.items()}
-    for optimizer in optimizers.values():  # allocate the state
-        optimizer.step()
-    times: dict[str, list[float]] = {name: [] for name in FORMS}
+    optimizers = {}
+    for name, kw in FORMS.items():
+        try:  # torch < 2.4 has no fused Adam on the CPU: that form is left out
+            optimizer = th.optim.Adam(params, lr=1e-4, eps=1e-5, **kw)
+            optimizer.step()  # allocate the state
+        except RuntimeError:
+            continue
+        optimizers[name] = optimizer
+    times: dict[str, list[float]] = {name: [] for name in optimizers}
     for _ in range(repeats):
         for name, optimizer in optimizers.items():
             start = time.perf_counter()
@@ -112,7 +117,8 @@ def main(argv: list[str] | None = None) -> None:
         step = time_steps(params, args.steps, args.repeats)
         update = time_updates(args.repeats)
         lines.append(
-            f"| {threads} | {step['loop']:.2f} | {step['foreach']:.2f} | {step['fused']:.2f} | {update['loop']:.1f} | "
+            f"| {threads} | {step['loop']:.2f} | {step['foreach']:.2f} | {step.get('fused', float('nan')):.2f} | "
+            f"{update['loop']:.1f} | "
             f"{update['foreach']:.1f} | {update['loop'] / update['foreach']:.2f}x |"
         )
     table = "\n".join(lines)
