@@ -134,6 +134,7 @@ def load_model(path: str | Path, algo: str | None = None, device: str = "cpu") -
     :param device: torch device
     :return: ``(algorithm name, model)``
     """
+    register()  # a library call (not only the CLI) must know this package's algorithms; repeated calls are harmless
     zip_path = as_zip_path(str(path))
     if not Path(zip_path).is_file():
         raise ZooInputError(f"{path}: no such file")

@@ -47,3 +47,20 @@ def test_evaluate_plays_every_shipped_agent(tmp_path):
     rows = json.loads(out.with_suffix(".json").read_text())["rows"]
     assert [row["algo"] for row in rows] == [*algos, "scripted"]
     assert all(row["env_kwargs"] == {"max_cycles": 15} for row in rows)
+
+
+def test_load_model_as_a_library_call_in_a_fresh_process():
+    """``load_model`` registers the algorithms itself: a script that never ran a CLI loads a shipped zip."""
+    import subprocess
+    import sys
+
+    pytest.importorskip("rl_zoo3")
+    code = (
+        "from sb3_ma2dbt.evaluate import load_model\n"
+        "for algo in ('ma2dbt', 'mat', 'mappo'):\n"
+        f"    name, model = load_model({str(ROOT)!r} + f'/{{algo}}/EscortEnv-v0_1/EscortEnv-v0.zip')\n"
+        "    print(name, type(model).__name__)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["ma2dbt", "MA2DBT", "mat", "MAT", "mappo", "MAPPO"]
