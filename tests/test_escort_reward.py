@@ -82,6 +82,9 @@ def _run(env, act, seed: int, steps: int, one_episode: bool = False) -> dict[str
         assert len(got) == 1, got  # one team reward
         (reward,) = got
         assert math.isclose(reward, expected, rel_tol=1e-9, abs_tol=1e-9), (seed, t, reward, expected, parts)
+        # ``reward_terms()`` reports the same terms (the episode's last step too), and weighed they are the reward
+        assert np.allclose(env.reward_terms(), [parts[name] for name in TERMS], rtol=1e-9, atol=1e-9), (seed, t)
+        assert math.isclose(float(env.reward_terms(weighted=True).sum()), reward, rel_tol=1e-9, abs_tol=1e-9)
         for name, value in parts.items():
             seen[name] += abs(value)
     return seen

@@ -288,3 +288,37 @@ def test_every_critic_of_the_state_gets_it_from_a_new_env_and_from_set_env():
         assert model.get_env().get_attr("with_state") == [False, False]
         model.set_env(EscortVecEnv(2, seed=0, n_agents=2))
         assert model.get_env().get_attr("with_state") == [False, False]
+
+
+@needs_compiler
+@pytest.mark.parametrize(("level", "n_agents"), [("recon", 6), ("full", 3)])
+def test_reward_terms_make_up_the_reward_and_add_up_to_the_episode_metrics(level, n_agents):
+    """Each step's terms, weighed, are its team reward, on the compiled and the numpy step alike; over an episode
+    the ``losses`` term adds up to ``uav_losses``, ``recon`` to ``located_radars`` and ``success`` is the metric's."""
+    from envs.escort.reward import TERMS
+
+    kwargs = {"level": level, "n_agents": n_agents, "max_cycles": 200, **LOSSES}
+    fast, slow = EscortVecEnv(3, seed=5, **kwargs), EscortVecEnv(3, seed=5, fast=False, **kwargs)
+    fast.reset(), slow.reset()
+    assert np.array_equal(fast.reward_terms(), np.zeros((3, len(TERMS))))
+    rng = np.random.default_rng(5)
+    column = {name: TERMS.index(name) for name in ("losses", "recon", "success")}
+    sums, episodes = np.zeros((3, len(TERMS))), []
+    for t in range(600):
+        actions = _actions(fast.nvec_agent, n_agents, 3, rng, 0.8, NORTH)
+        _, rew, done, infos = fast.step(actions)
+        _, rew_slow, _, _ = slow.step(actions)
+        terms, weighted = fast.reward_terms(), fast.reward_terms(weighted=True)
+        assert np.allclose(terms, slow.reward_terms(), atol=1e-9), t
+        assert np.allclose(weighted.sum(axis=1), rew, rtol=1e-5, atol=1e-5), t  # the float32 team reward
+        assert np.allclose(weighted, terms * fast._reward_weights)
+        sums += terms
+        for i in np.flatnonzero(done):
+            m = infos[i]["episode_metrics"]
+            assert sums[i, column["losses"]] == m["uav_losses"], (t, i)
+            assert sums[i, column["recon"]] == m["located_radars"], (t, i)
+            assert terms[i, column["success"]] == m["success"], (t, i)
+            episodes.append(m)
+            sums[i] = 0.0
+    assert len(episodes) >= 4 and any(m["uav_losses"] > 0 for m in episodes)
+    assert any(m["located_radars"] > 0 for m in episodes)

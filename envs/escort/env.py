@@ -1258,6 +1258,16 @@ class EscortEnv(ParallelEnv):
         self._st_fire = buf[b:c].reshape(f, FIRE_STATE_FEATURES)
         self._st_bomber = buf[c : c + BOMBER_STATE_FEATURES]
 
+    def reward_terms(self, weighted: bool = False) -> NDArray[np.float64]:
+        """What the team reward of the last step is made of (the terms of ``envs/escort/reward.py``).
+
+        :param weighted: multiply each term by its weight (``reward_*`` of the scenario): the entries then sum to
+            the step's team reward
+        :return: ``(len(TERMS),)`` float64 in :data:`envs.escort.reward.TERMS` order; zeros before the first step
+        """
+        terms = self._fast.sd[fast_step.SD_TERMS] if self._fast is not None else self._reward_terms
+        return terms * self._reward_weights if weighted else terms.copy()
+
     def episode_metrics(self) -> dict[str, float]:
         """The episode's metrics so far (paper Table 1, thesis Table 6-2; see the module docstring).
 

@@ -56,7 +56,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices,
 
 from envs.escort import fast_step
 from envs.escort.env import EscortEnv
-from envs.escort.reward import team_reward
+from envs.escort.reward import TERMS, team_reward
 
 __all__ = ["EscortVecEnv"]
 
@@ -130,6 +130,7 @@ class EscortVecEnv(VecEnv):
             self._term = np.zeros(count, dtype=bool)
             self._trunc = np.zeros(count, dtype=bool)
         self._reward = np.zeros(count)
+        self._terms = np.zeros((count, len(TERMS)))  # the last step's reward terms, kept past a done copy's reset
         self._reward_weights = first._reward_weights
         self._tables: np.ndarray | None = None
         self._ret = np.zeros(count, dtype=np.int64)
@@ -331,6 +332,18 @@ class EscortVecEnv(VecEnv):
         """
         return self._mask_flat.copy()
 
+    def reward_terms(self, weighted: bool = False) -> np.ndarray:
+        """What each copy's team reward of the last step is made of (thesis 3.2.3; ``envs/escort/reward.py``).
+
+        A copy that was done at that step reports its final step's terms, not those of its reset.
+
+        :param weighted: multiply each term by its weight (``reward_*`` of the scenario), so that a row sums to
+            the copy's team reward
+        :return: ``(n_envs, len(TERMS))`` float64 in :data:`envs.escort.reward.TERMS` order (``closing_km``, ``hold``,
+            ``jam``, ``recon``, ``safe``, ``losses``, ``success``); zeros before the first step
+        """
+        return self._terms * self._reward_weights if weighted else self._terms.copy()
+
     def states(self) -> np.ndarray:
         """Every copy's global state now (``EscortEnv.state()``), whatever ``with_state``.
 
@@ -391,7 +404,8 @@ class EscortVecEnv(VecEnv):
         lib.escort_step_batch(tables, count, 1, self._ret_ptr)
         for i in np.flatnonzero(ret).tolist():  # a radar joins the threat ranking: numpy, then the rest in C
             envs[i]._fast.finish_ranking()  # type: ignore[union-attr]
-        self._reward[:] = team_reward(self._sd[:, fast_step.SD_TERMS], self._reward_weights)
+        self._terms[:] = self._sd[:, fast_step.SD_TERMS]  # before the done copies' resets overwrite them
+        self._reward[:] = team_reward(self._terms, self._reward_weights)
         self._stale[:] = True
         s = self._s
         return s[:, _S_TERMINATED] == 1, s[:, _S_TRUNCATED] == 1
@@ -402,6 +416,7 @@ class EscortVecEnv(VecEnv):
             self._obs[i] = np.stack([obs[a] for a in self.possible_agents])
             self._mask[i] = masks
             self._reward[i] = reward
+            self._terms[i] = env._reward_terms
             self._term[i] = terminated
             self._trunc[i] = truncated
         return self._term.copy(), self._trunc.copy()
