@@ -113,3 +113,21 @@ def test_bad_curricula_are_refused():
     model = MA2DBT("MlpPolicy", _make(2)("recon"), n_steps=16, batch_size=32, n_epochs=1, seed=0, device="cpu")
     with pytest.raises(ValueError, match="3 envs, the model 2"):
         model.learn(64, callback=callback)
+
+
+def test_a_stage_that_ran_out_between_learn_calls_ends_when_training_starts_again():
+    """A run resumed from a checkpoint taken inside a stage whose team-steps were used up by then (the escort
+    benchmark saves at evaluation points, before the rollout's end switches): the next ``learn`` switches first."""
+    make = _make()
+    model = MA2DBT("MlpPolicy", make("recon"), n_steps=16, batch_size=32, n_epochs=1, seed=0, device="cpu")
+    model.learn(64)
+    resumed = CurriculumCallback([Stage("recon", max_steps=64), Stage("full")], make)
+    resumed.history = [(0, "recon")]  # as benchmarks.escort_learning restores a stopped run's stage
+    model.learn(32, callback=resumed, reset_num_timesteps=False)
+    assert resumed.history == [(0, "recon"), (64, "full")]
+    assert model.get_env().get_attr("par_env")[0].level == "full"
+    running = CurriculumCallback([Stage("recon", max_steps=640), Stage("full")], make)
+    running.history = [(0, "recon")]
+    model = MA2DBT("MlpPolicy", make("recon"), n_steps=16, batch_size=32, n_epochs=1, seed=0, device="cpu")
+    model.learn(64, callback=running)
+    assert running.history == [(0, "recon")]  # not over: nothing switches at the start

@@ -393,3 +393,100 @@ def test_the_page_reports_the_validated_choice_beside_the_final_policy(tmp_path)
     assert "Best checkpoint per seed, chosen on 2 validation episodes (seeds 3,000,000 + j" in page
     assert "Measured (the best checkpoint on validation seeds, held-out evaluation)" in page
     assert (runs / "recon" / "seed_1_best.zip").is_file()
+
+
+def test_curriculum_stages_parse_and_bad_ones_are_refused():
+    assert bench.parse_stage("recon:max_steps=200000,threshold=0.8,window=16") == {
+        "level": "recon", "max_steps": 200_000, "threshold": 0.8, "window": 16,
+    }  # fmt: skip
+    assert bench.parse_stage("full") == {"level": "full"}
+    assert bench.parse_stage("jam3:threshold=0.5,metric=completion")["metric"] == "completion"
+    assert bench._stage_text(bench.parse_stage("recon:max_steps=5,window=3")) == "recon:max_steps=5,window=3"
+    for text, message in (
+        ("jam4", "unknown level"),
+        ("recon:steps=5", "unknown key 'steps'"),
+        ("recon:max_steps", "is not key=value"),
+        ("recon:window=0", "window must be >= 1"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            bench.parse_stage(text)
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--levels", "recon", "--curriculum", "recon:max_steps=64", "full"], "pass --levels full"),
+        (["--levels", "full", "--curriculum", "recon:max_steps=64", "full", "--warm-start", "2"], "do not go together"),
+        (["--levels", "full", "--curriculum", "recon:max_step=64", "full"], "unknown key 'max_step'"),
+    ],
+)
+def test_bad_curriculum_commands_are_one_error_before_anything_trains(tmp_path, capsys, extra, message):
+    with pytest.raises(SystemExit):
+        bench.main([*TINY, "--runs", str(tmp_path / "runs"), "--out", str(tmp_path / "p.md"), *extra])
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "runs").exists()
+
+
+def _curriculum_task(path):
+    return {
+        "level": "full",
+        "seed": 0,
+        "budget": 256,
+        "eval_every": 64,
+        "eval_episodes": 1,
+        "n_envs": 2,
+        "hyperparams": {"n_steps": 32, "batch_size": 64, "policy_kwargs": {"d_model": 16}},
+        "env_kwargs": {"max_cycles": 30},
+        "path": str(path),
+        "curriculum": [{"level": "recon", "max_steps": 64}, {"level": "jam3", "max_steps": 64}, {"level": "full"}],
+    }
+
+
+def test_a_curriculum_run_trains_through_the_levels_evaluated_on_the_last(tmp_path):
+    from sb3_ma2dbt import MA2DBT
+
+    task = _curriculum_task(tmp_path / "full" / "seed_0.json")
+    bench._run_and_store(task)
+    record = json.loads((tmp_path / "full" / "seed_0.json").read_text())
+    # rollouts of 2 × 32 = 64 team-steps: each stage of 64 ends at the rollout end that reaches it
+    assert record["curriculum_history"] == [[0, "recon"], [64, "jam3"], [128, "full"]]
+    # the point at 64 is taken inside the last recon rollout; the one at 128 inside the jam3 one
+    assert [(row["team_steps"], row["stage"]) for row in record["curve"]] == [
+        (0, "recon"), (64, "recon"), (128, "jam3"), (192, "full"), (256, "full"),
+    ]  # fmt: skip
+    model = MA2DBT.load(tmp_path / "full" / "seed_0.zip", device="cpu")
+    assert model.action_space.nvec.tolist() == [5, 3, 3, 7, 4, 3] * model.observation_space.shape[0]
+    assert "--curriculum recon:max_steps=64 jam3:max_steps=64 full" in bench.run_command(record, tmp_path)
+    page = bench.render([record], {"full": {"random": _refs(), "scripted": _refs()}}, ["--levels", "full"], tmp_path / "p.md")
+    assert "**curriculum** `recon:max_steps=64 jam3:max_steps=64 full`" in page
+    assert "seed 0: recon from 0, jam3 from 64, full from 128" in page
+
+
+def _refs():
+    return {key: [0.0] for key in bench.METRICS}
+
+
+def test_an_interrupted_curriculum_run_resumes_in_its_stage(tmp_path, monkeypatch):
+    """Stopped at the point of 128 team-steps (the last checkpoint is at 64, inside recon's last rollout), the
+    resumed run switches to jam3 at once, and its stages start where an uninterrupted run's do."""
+    path = tmp_path / "full" / "seed_0.json"
+    task = _curriculum_task(path)
+    evaluate, calls = bench.evaluate, []
+
+    def interrupted(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 5:
+            raise KeyboardInterrupt
+        return evaluate(*args, **kwargs)
+
+    monkeypatch.setattr(bench, "evaluate", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        bench.train_run(task)
+    _, progress = bench._checkpoint_paths(path)
+    assert json.loads(progress.read_text())["curriculum_state"] == {"stage": 0, "stage_start": 0, "history": [[0, "recon"]]}
+    monkeypatch.setattr(bench, "evaluate", evaluate)
+    bench._run_and_store(task)
+    record = json.loads(path.read_text())
+    assert record["resumed_at"] == [64]
+    assert record["curriculum_history"] == [[0, "recon"], [64, "jam3"], [128, "full"]]
+    assert [row["stage"] for row in record["curve"]] == ["recon", "recon", "jam3", "full", "full"]

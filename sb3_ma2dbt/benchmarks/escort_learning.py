@@ -26,6 +26,16 @@ the chosen point's held-out evaluation (already on the curve), which is an unbia
 policy's score because the choice never saw those seeds. The validation episodes run in their own preserved
 random state, so they do not change training: a run with them follows the same trajectory as one without.
 
+With ``--curriculum STAGE ...`` (issue 14 item 3) a run trains through the escort levels in one action space
+(:mod:`sb3_ma2dbt.common.curriculum`: every level seen through the full mission's sub-actions, the ones it does not
+use masked), moving on after a stage's ``max_steps`` or once the rolling mean of a training-episode metric reaches
+its ``threshold``; each stage is ``level[:key=value,...]`` with the keys of
+:class:`~sb3_ma2dbt.common.curriculum.Stage` (``max_steps``, ``threshold``, ``metric``, ``window``, ``min_steps``),
+e.g. ``--levels full --curriculum recon:max_steps=200000 jam3:max_steps=200000 jam6:max_steps=200000 full``. The
+run is evaluated on the level of ``--levels`` (which must be the last stage's) all along, so its curve compares
+with a run trained on that level alone at the same budget; each curve row names the level being trained, and an
+interrupted run resumes in the stage it was in (the rolling mean of a threshold starts afresh).
+
 Goals (issue 14, ≥ 3 seeds, held-out seeds): recon success ≥ 0.8 within 300k team-steps; jam3 and jam6
 completion ≥ 80% of the scripted policy's; full completion ≥ 0.35 (the thesis' MA2DBT) at ≤ 2M team-steps.
 """
@@ -43,6 +53,7 @@ import platform
 import shlex
 import sys
 import time
+from collections import deque
 from typing import Any
 
 import numpy as np
@@ -95,6 +106,7 @@ def evaluate(
     env_kwargs: dict[str, Any] | None = None,
     deterministic: bool = False,
     first_seed: int = EVAL_SEED,
+    full_space: bool = False,
 ) -> dict[str, list[float]]:
     """Play one episode on each evaluation layout ``first_seed + j`` at once, with action masks.
 
@@ -104,12 +116,16 @@ def evaluate(
     :param env_kwargs: further :class:`envs.escort.EscortEnv` arguments
     :param deterministic: the model's most likely option per token instead of sampling
     :param first_seed: the first layout's seed (:data:`EVAL_SEED`, or :data:`VALIDATION_SEED` to choose a checkpoint)
+    :param full_space: see the level through the full mission's action space (a curriculum's model)
     :return: metric → one value per episode (seed order)
     """
     from envs.escort import EscortVecEnv
+    from sb3_ma2dbt.common.curriculum import FullActionSpace
     from sb3_ma2dbt.common.evaluation import evaluate_batch, model_batch_act, random_batch_act
 
     venv = EscortVecEnv(episodes, seed=first_seed, level=level, **(env_kwargs or {}))
+    if full_space:
+        venv = FullActionSpace(venv)
     if policy == "random":
         act = random_batch_act(venv.nvec_agent, venv.n_agents, seed=first_seed)
     else:
@@ -159,7 +175,8 @@ def train_run(task: dict[str, Any]) -> dict[str, Any]:
     """Train one (level, seed) run with evaluations along the way (a worker process).
 
     :param task: ``level``, ``seed``, ``budget``, ``eval_every``, ``eval_episodes``, ``n_envs``, ``hyperparams``,
-        ``env_kwargs``, optionally ``validation_episodes`` (keep the best point on the validation seeds)
+        ``env_kwargs``, optionally ``validation_episodes`` (keep the best point on the validation seeds) and
+        ``curriculum`` (a list of :class:`~sb3_ma2dbt.common.curriculum.Stage` fields, the last stage on ``level``)
     :return: the run's record: its settings, one curve row per evaluation and, with validation, the chosen point
     """
     import torch as th
@@ -169,7 +186,7 @@ def train_run(task: dict[str, Any]) -> dict[str, Any]:
 
     from envs.escort import EscortVecEnv
     from sb3_ma2dbt import MA2DBT
-    from sb3_ma2dbt.common.evaluation import preserved_rng
+    from sb3_ma2dbt.common.curriculum import CurriculumCallback, FullActionSpace, Stage
 
     th.set_num_threads(1)
     level, seed, episodes = task["level"], int(task["seed"]), int(task["eval_episodes"])
@@ -177,15 +194,28 @@ def train_run(task: dict[str, Any]) -> dict[str, Any]:
     assert episodes <= VALIDATION_SEED - EVAL_SEED, "evaluation and validation seeds must not overlap"
     env_kwargs = dict(task["env_kwargs"])
     assert seed * 1000 + task["n_envs"] < EVAL_SEED, "training seeds must stay below the evaluation seeds"
-    venv = VecMonitor(EscortVecEnv(task["n_envs"], seed=seed * 1000, level=level, **env_kwargs))
+    stages = [Stage(**fields) for fields in task.get("curriculum", [])]
+    full_space = bool(stages)
+
+    def make_env(train_level: str) -> Any:
+        """The training envs of a level (in the full action space when the run is a curriculum)."""
+        level_env = EscortVecEnv(task["n_envs"], seed=seed * 1000, level=train_level, **env_kwargs)
+        return VecMonitor(FullActionSpace(level_env) if full_space else level_env)
+
+    curriculum = CurriculumCallback(stages, make_env) if stages else None
     run_path = pathlib.Path(task["path"])
     checkpoint, partial_record = _checkpoint_paths(run_path)
     curve: list[dict[str, Any]] = []
     resumed_at: list[int] = []
     elapsed = 0.0
     saved_warm_start: dict[str, Any] = {}
+    saved: dict[str, Any] = {}
     if checkpoint.exists() and partial_record.exists():
         saved = json.loads(partial_record.read_text())
+    if curriculum is not None and saved.get("curriculum_state") and same_settings(saved, task):
+        _restore_curriculum(curriculum, saved["curriculum_state"])  # resume in the stage the run was in
+    venv = make_env(stages[curriculum.stage].level if curriculum is not None else level)
+    if saved:
         if same_settings(saved, task):
             # An interrupted run goes on from its last evaluation point: weights, optimizer, value statistics
             # and team-step count from the checkpoint; the envs start fresh episodes, so the continuation is
@@ -213,26 +243,17 @@ def train_run(task: dict[str, Any]) -> dict[str, Any]:
 
     def point() -> None:
         row: dict[str, Any] = {"team_steps": int(model.num_timesteps), "wall_s": time.perf_counter() - start}
-        for mode, deterministic in (("sampled", False), ("deterministic", True)):
-            with preserved_rng():  # training goes on from its own random state, not the evaluation's
-                th.manual_seed(EVAL_SEED)
-                values = evaluate(model, level, episodes, env_kwargs, deterministic)
-            row[mode] = {key: float(np.mean(v)) for key, v in values.items()}
-        if validation:
-            with preserved_rng():
-                th.manual_seed(VALIDATION_SEED)
-                values = evaluate(model, level, validation, env_kwargs, False, first_seed=VALIDATION_SEED)
-            row["validation"] = {key: float(np.mean(v)) for key, v in values.items()}
+        row.update(_evaluate_point(model, level, episodes, validation, env_kwargs, full_space))
+        if curriculum is not None:
+            row["stage"] = curriculum.stages[curriculum.stage].level  # the level being trained at this point
         curve.append(row)
-        shown = ", ".join(f"{key} {row['sampled'][key]:.2f}" for key in COLUMNS[level])
-        if validation:
-            key = GOALS[level][0]
-            shown += f"; validation {key} {row['validation'][key]:.2f}"
-        print(f"[{level} seed {seed}] {row['team_steps']:,} team-steps, {row['wall_s']:.0f} s: {shown}", flush=True)
+        print(f"[{level} seed {seed}] {_point_text(row, level)}", flush=True)
         # The checkpoint, then the curve that names it: a run stopped here resumes from this point.
         _save_whole(model, checkpoint)
         progress = {**task, "curve": curve, "resumed_at": resumed_at, "train_s": time.perf_counter() - start}
         progress["warm_start_result"] = warm_start or saved_warm_start
+        if curriculum is not None:
+            progress["curriculum_state"] = _curriculum_state(curriculum)
         write_atomic(partial_record, json.dumps(progress, indent=1))
         if validation and best_point(curve, level) == len(curve) - 1:
             _copy_whole(checkpoint, _best_path(run_path))
@@ -245,7 +266,8 @@ def train_run(task: dict[str, Any]) -> dict[str, Any]:
 
     if not curve:
         point()  # the untrained policy
-    model.learn(task["budget"] - model.num_timesteps, callback=Every(), reset_num_timesteps=not resumed_at)
+    callbacks = [Every()] if curriculum is None else [curriculum, Every()]  # a switch, then the evaluation
+    model.learn(task["budget"] - model.num_timesteps, callback=callbacks, reset_num_timesteps=not resumed_at)
     if curve[-1]["team_steps"] != model.num_timesteps:
         point()
     _save_whole(model, run_path.with_suffix(".zip"))  # the final policy, before the JSON that marks the run done
@@ -253,7 +275,83 @@ def train_run(task: dict[str, Any]) -> dict[str, Any]:
     if validation:
         chosen = best_point(curve, level)
         record["best"] = {"point": chosen, "team_steps": curve[chosen]["team_steps"], "zip": str(_best_path(run_path))}
+    if curriculum is not None:
+        record["curriculum_history"] = _curriculum_state(curriculum)["history"]
     return {**record, "resumed_at": resumed_at, "warm_start_result": warm_start or saved_warm_start}
+
+
+def _evaluate_point(
+    model: Any, level: str, episodes: int, validation: int, env_kwargs: dict[str, Any], full_space: bool
+) -> dict[str, dict[str, float]]:
+    """One evaluation point of a run: the sampled and deterministic policy on the held-out seeds, and the sampled
+    one on the validation seeds when ``validation`` > 0, each in its own preserved random state (training goes on
+    from its own, not the evaluation's).
+
+    :param model: the model being trained
+    :param level: the level evaluated
+    :param episodes: held-out evaluation episodes
+    :param validation: validation episodes (0: none)
+    :param env_kwargs: the env's arguments
+    :param full_space: see the level through the full action space (a curriculum's model)
+    :return: ``sampled``, ``deterministic`` and maybe ``validation``: metric → mean over episodes
+    """
+    import torch as th
+
+    from sb3_ma2dbt.common.evaluation import preserved_rng
+
+    row = {}
+    for mode, deterministic in (("sampled", False), ("deterministic", True)):
+        with preserved_rng():
+            th.manual_seed(EVAL_SEED)
+            values = evaluate(model, level, episodes, env_kwargs, deterministic, full_space=full_space)
+        row[mode] = {key: float(np.mean(v)) for key, v in values.items()}
+    if validation:
+        with preserved_rng():
+            th.manual_seed(VALIDATION_SEED)
+            values = evaluate(model, level, validation, env_kwargs, False, first_seed=VALIDATION_SEED, full_space=full_space)
+        row["validation"] = {key: float(np.mean(v)) for key, v in values.items()}
+    return row
+
+
+def _point_text(row: dict[str, Any], level: str) -> str:
+    """One evaluation point as the run prints it.
+
+    :param row: the curve row
+    :param level: the level evaluated
+    :return: team-steps, wall time, the level's metrics, the stage trained and the validation score if any
+    """
+    shown = ", ".join(f"{key} {row['sampled'][key]:.2f}" for key in COLUMNS[level])
+    if "stage" in row:
+        shown += f" (training on {row['stage']})"
+    if "validation" in row:
+        key = GOALS[level][0]
+        shown += f"; validation {key} {row['validation'][key]:.2f}"
+    return f"{row['team_steps']:,} team-steps, {row['wall_s']:.0f} s: {shown}"
+
+
+def _restore_curriculum(curriculum: Any, state: dict[str, Any]) -> None:
+    """Put a curriculum back in the stage a stopped run was in (:func:`_curriculum_state`); its rolling mean of
+    a threshold metric starts afresh.
+
+    :param curriculum: a new :class:`~sb3_ma2dbt.common.curriculum.CurriculumCallback` of the run's stages
+    :param state: the saved state
+    """
+    curriculum.stage, curriculum.stage_start = int(state["stage"]), int(state["stage_start"])
+    curriculum.history = [(int(t), str(lv)) for t, lv in state["history"]]
+    curriculum.recent = deque(maxlen=curriculum.stages[curriculum.stage].window)
+
+
+def _curriculum_state(curriculum: Any) -> dict[str, Any]:
+    """What a resumed curriculum run needs: the stage, where it started, every stage's start so far.
+
+    :param curriculum: the run's :class:`~sb3_ma2dbt.common.curriculum.CurriculumCallback`
+    :return: ``stage``, ``stage_start`` and ``history`` (``[team-steps, level]`` per stage started)
+    """
+    return {
+        "stage": curriculum.stage,
+        "stage_start": int(curriculum.stage_start),
+        "history": [[int(t), lv] for t, lv in curriculum.history],
+    }
 
 
 def best_point(curve: list[dict[str, Any]], level: str) -> int:
@@ -539,6 +637,24 @@ def _best_text(
     return row, paragraph, goal
 
 
+def _curriculum_text(runs: list[dict[str, Any]]) -> str:
+    """The page's words for a curriculum, or nothing.
+
+    :param runs: one level's finished runs
+    :return: the sentence part
+    """
+    stages = runs[0].get("curriculum")
+    if not stages:
+        return ""
+    switches = "; ".join(
+        f"seed {r['seed']}: " + ", ".join(f"{lv} from {t:,}" for t, lv in r.get("curriculum_history", [])) for r in runs
+    )
+    return (
+        f"; **curriculum** `{' '.join(_stage_text(stage) for stage in stages)}` in the full mission's action space "
+        f"(the curve evaluates level `{runs[0]['level']}` throughout); stages started at ({switches})"
+    )
+
+
 def _warm_start_text(runs: list[dict[str, Any]]) -> str:
     """The page's words for a warm start (beyond the paper), or nothing.
 
@@ -629,7 +745,7 @@ def render(
             "",
             f"Training seeds {seeds}, {first['n_envs']} envs, budget {budget:,} team-steps per run, "
             f"{first['eval_episodes']} evaluation episodes; env kwargs {first['env_kwargs']}; hyperparameters: "
-            f"MA2DBT defaults + `{first['hyperparams']}`{_warm_start_text(runs)}. "
+            f"MA2DBT defaults + `{first['hyperparams']}`{_warm_start_text(runs)}{_curriculum_text(runs)}. "
             f"Training took {np.mean([r['train_s'] for r in runs]) / 60:.0f} min "
             "per run (wall clock, evaluations included).",
             "",
@@ -698,6 +814,44 @@ def parse_hyperparams(items: list[str]) -> dict[str, Any]:
     return out
 
 
+def parse_stage(text: str) -> dict[str, Any]:
+    """One ``--curriculum`` stage, ``level[:key=value,...]`` → the fields of a
+    :class:`~sb3_ma2dbt.common.curriculum.Stage` (checked by building one).
+
+    :param text: e.g. ``"recon:threshold=0.8,window=32"`` or ``"full"``
+    :return: ``{"level": ..., key: value, ...}`` (values as python literals; numbers, strings)
+    :raises ValueError: an unknown level or key, a value that is not a literal, or one the stage refuses
+    """
+    import dataclasses
+
+    from sb3_ma2dbt.common.curriculum import Stage
+
+    level, _, rest = text.partition(":")
+    fields: dict[str, Any] = {"level": level}
+    known = {f.name for f in dataclasses.fields(Stage)} - {"level"}
+    for item in filter(None, rest.split(",")):
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise ValueError(f"--curriculum {text!r}: {item!r} is not key=value")
+        if key not in known:
+            raise ValueError(f"--curriculum {text!r}: unknown key {key!r}; the keys are {sorted(known)}")
+        try:
+            fields[key] = ast.literal_eval(value)
+        except (ValueError, SyntaxError):
+            fields[key] = value  # a bare word: the metric's name
+    try:
+        Stage(**fields)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"--curriculum {text!r}: {error}") from None
+    return fields
+
+
+def _stage_text(fields: dict[str, Any]) -> str:
+    """A stage as ``--curriculum`` takes it (the inverse of :func:`parse_stage`)."""
+    rest = ",".join(f"{k}={v}" for k, v in fields.items() if k != "level")
+    return fields["level"] + (f":{rest}" if rest else "")
+
+
 def check_env_kwargs(env_kwargs: dict[str, Any]) -> dict[str, Any]:
     """The ``--env-kwargs``, checked before anything trains: each must be an :class:`envs.escort.EscortEnv`
     argument, and ``level`` / ``max_cycles`` have their own options.
@@ -760,6 +914,8 @@ def run_command(record: dict[str, Any], runs: str | os.PathLike[str]) -> str:
         args += ["--env-kwargs", *format_hyperparams(extra)]
     if record["hyperparams"]:
         args += ["--hyperparams", *format_hyperparams(record["hyperparams"])]
+    if record.get("curriculum"):
+        args += ["--curriculum", *(_stage_text(stage) for stage in record["curriculum"])]
     warm = record.get("warm_start")
     if warm:
         args += ["--warm-start", str(warm["episodes"]), "--warm-start-epochs", str(warm["epochs"])]
@@ -899,6 +1055,15 @@ def _parser() -> argparse.ArgumentParser:
         help="after cloning, DAgger rounds (the clone plays, the scripted policy labels)",
     )
     parser.add_argument("--dagger-episodes", type=int, default=16, help="the clone's episodes per DAgger round")
+    parser.add_argument(
+        "--curriculum",
+        nargs="+",
+        default=None,
+        metavar="STAGE",
+        help="train through these stages, level[:key=value,...] (Stage's max_steps, threshold, metric, window, "
+        "min_steps), in the full mission's action space; the last stage's level is the one of --levels, on which "
+        "the run is evaluated. E.g. recon:max_steps=200000 jam3:max_steps=200000 full",
+    )
     parser.add_argument("--note", default="", help="a paragraph about the runs, printed on the page")
     parser.add_argument(
         "--export",
@@ -915,33 +1080,21 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: list[str] | None = None) -> None:
-    """Train what is missing, then write the page.
+def _tasks(
+    args: argparse.Namespace, hyperparams: dict[str, Any], env_kwargs: dict[str, Any], curriculum: list[dict[str, Any]]
+) -> list[dict[str, Any]]:
+    """The runs of the command that are not finished with these settings (a finished one with others trains again).
 
-    :param argv: command-line arguments (None: ``sys.argv``)
+    :param args: the parsed command line
+    :param hyperparams: MA2DBT's arguments
+    :param env_kwargs: the env's arguments
+    :param curriculum: the stages (empty: none)
+    :return: one task per (level, seed) to train
     """
-    argv = list(sys.argv[1:] if argv is None else argv)
-    parser = _parser()
-    args = parser.parse_args(argv)
-    try:
-        hyperparams = parse_hyperparams(args.hyperparams)
-        env_kwargs = {"max_cycles": args.max_cycles, **check_env_kwargs(parse_hyperparams(args.env_kwargs))}
-    except ValueError as error:
-        parser.error(str(error))
-    runs = pathlib.Path(args.runs)
-    if args.export is not None:
-        for level in args.levels:
-            for seed in args.seeds:
-                record = runs / level / f"seed_{seed}.json"
-                try:
-                    print(f"{record} -> {export_run(record, args.export, best=args.export_best)}")
-                except (FileNotFoundError, ValueError) as error:
-                    parser.error(str(error))
-        return
     tasks = []
     for level in args.levels:
         for seed in args.seeds:
-            path = runs / level / f"seed_{seed}.json"
+            path = pathlib.Path(args.runs) / level / f"seed_{seed}.json"
             task = {
                 "level": level,
                 "seed": seed,
@@ -955,17 +1108,53 @@ def main(argv: list[str] | None = None) -> None:
             }
             if args.validation_episodes:  # absent when off, so runs from before the option keep their settings
                 task["validation_episodes"] = args.validation_episodes
+            if curriculum:  # likewise absent without a curriculum
+                task["curriculum"] = curriculum
             if args.warm_start:
                 task["warm_start"] = {"episodes": args.warm_start, "epochs": args.warm_start_epochs}
                 if args.dagger_rounds:
                     task["warm_start"].update(dagger_rounds=args.dagger_rounds, dagger_episodes=args.dagger_episodes)
             if path.exists():
-                done = json.loads(path.read_text())
-                same = same_settings(done, task)
-                if same:
+                if same_settings(json.loads(path.read_text()), task):
                     continue
                 print(f"{path}: settings differ from this command; training again")
             tasks.append(task)
+    return tasks
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Train what is missing, then write the page.
+
+    :param argv: command-line arguments (None: ``sys.argv``)
+    """
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = _parser()
+    args = parser.parse_args(argv)
+    try:
+        hyperparams = parse_hyperparams(args.hyperparams)
+        env_kwargs = {"max_cycles": args.max_cycles, **check_env_kwargs(parse_hyperparams(args.env_kwargs))}
+        curriculum = [parse_stage(text) for text in args.curriculum] if args.curriculum else []
+    except ValueError as error:
+        parser.error(str(error))
+    if curriculum:
+        if args.levels != [curriculum[-1]["level"]]:
+            parser.error(
+                f"--curriculum ends on {curriculum[-1]['level']!r}: pass --levels {curriculum[-1]['level']} (the level "
+                f"its runs are evaluated on), not {' '.join(args.levels)}"
+            )
+        if args.warm_start:
+            parser.error("--curriculum and --warm-start do not go together (the clone would learn one level's actions)")
+    runs = pathlib.Path(args.runs)
+    if args.export is not None:
+        for level in args.levels:
+            for seed in args.seeds:
+                record = runs / level / f"seed_{seed}.json"
+                try:
+                    print(f"{record} -> {export_run(record, args.export, best=args.export_best)}")
+                except (FileNotFoundError, ValueError) as error:
+                    parser.error(str(error))
+        return
+    tasks = _tasks(args, hyperparams, env_kwargs, curriculum)
     if tasks and not args.render_only:
         print(f"training {len(tasks)} runs with {args.workers} workers ...", flush=True)
         with worker_pool(args.workers) as pool:

@@ -218,6 +218,9 @@ class CurriculumCallback(BaseCallback):
         if not self.history:
             self.stage_start = self.num_timesteps
             self.history.append((self.num_timesteps, self.stages[0].level))
+        elif self._stage_over():
+            # a later learn() call (or a run resumed in this stage): the stage ran out while nothing trained
+            self._next_stage()
 
     def _on_step(self) -> bool:
         metric = self.stages[self.stage].metric
@@ -244,8 +247,11 @@ class CurriculumCallback(BaseCallback):
         self.logger.record("curriculum/stage", self.stage)
         if self.recent:
             self.logger.record("curriculum/rolling_" + self.stages[self.stage].metric, float(np.mean(self.recent)))
-        if not self._stage_over():
-            return
+        if self._stage_over():
+            self._next_stage()
+
+    def _next_stage(self) -> None:
+        """Switch the model to the next stage's env, counting the stage's team-steps from now."""
         self.stage += 1
         stage = self.stages[self.stage]
         env = self.make_env(stage.level)
