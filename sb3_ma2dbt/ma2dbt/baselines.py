@@ -40,6 +40,7 @@ __all__ = [
     "AdvantageBaseline",
     "CriticOutputs",
     "counterfactual_advantage",
+    "expected_bootstrap",
     "expected_q",
     "get_baseline",
     "optimal_advantage",
@@ -114,6 +115,22 @@ def q_minus_v_advantage(q_joint: th.Tensor, values: th.Tensor, token_agent: th.T
     :return: ``(B, L)``
     """
     return q_joint.unsqueeze(-1) - values[:, token_agent]
+
+
+def expected_bootstrap(q: th.Tensor, probs: th.Tensor, context: str) -> th.Tensor:
+    """Eq. 22's expected bootstrap Σ_i ω_i Q̂_i with ω = π, one value per team-step.
+
+    Per token t, ``Σ_i π_t(i) Q̂_t(s, a₋ₜ, i)`` (:func:`expected_q`). With the ``"all"`` context every token's
+    expectation estimates the same E over π of Q(s, ·) with the other tokens as taken, so their mean is used; with
+    ``"prefix"`` the first token's Q conditions on nothing but the state, so its expectation is V̂(s) itself.
+
+    :param q: ``(B, L, m)`` the target critic's Q of every option of every token
+    :param probs: ``(B, L, m)`` the masked policy's probabilities (0 on masked options)
+    :param context: the critic's context, ``"all"`` or ``"prefix"``
+    :return: ``(B,)``
+    """
+    per_token = expected_q(q, probs)
+    return per_token.mean(-1) if context == "all" else per_token[:, 0]
 
 
 def td_lambda_targets(rewards: th.Tensor, next_q: th.Tensor, dones: th.Tensor, gamma: float, gae_lambda: float) -> th.Tensor:

@@ -16,7 +16,7 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedul
 from stable_baselines3.common.utils import FloatSchedule, explained_variance, obs_as_tensor, polyak_update
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor
 
-from sb3_ma2dbt.ma2dbt.baselines import CriticOutputs, get_baseline, td_lambda_targets
+from sb3_ma2dbt.ma2dbt.baselines import CriticOutputs, expected_bootstrap, get_baseline, td_lambda_targets
 from sb3_ma2dbt.common.buffers import TeamRolloutBuffer
 from sb3_ma2dbt.ma2dbt.critic import TokenQCritic
 from sb3_ma2dbt.common.devices import check_device
@@ -35,6 +35,8 @@ SelfMA2DBT = TypeVar("SelfMA2DBT", bound="MA2DBT")
 DEFAULT_TOTAL_TIMESTEPS = 100_000
 
 _VALUE_LOSSES = ("huber", "mse")
+#: What the Q critic's TD(λ) targets bootstrap from (``critic_bootstrap``).
+CRITIC_BOOTSTRAPS = ("taken", "expected")
 #: ``normalize_advantage`` value -> how the advantages are scaled (see the class docstring).
 _ADVANTAGE_SCALES: dict[bool | str, str] = {
     True: "minibatch",
@@ -130,6 +132,12 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         mapped back to return units wherever Q is used (the advantages, the bootstrap of the targets). On envs with
         large returns the raw targets make the critic's MSE and its clipped gradients large (beyond the paper;
         only with a Q baseline)
+    :param critic_bootstrap: what the critic's TD(λ) targets bootstrap from: ``"taken"`` (COMA's form) the target
+        network's Q̂(s', a') of the next *taken* joint action; ``"expected"`` (eq. 22's expected form) the next state's
+        Q̂ averaged over π instead, token by token, Σ_i π_t(i) Q̂_t(s', a'₋ₜ, i) — for the ``"all"`` context the mean
+        over the team-step's tokens of these expectations, for the ``"prefix"`` context (``counterfactual_prefix``)
+        the first token's, which is V̂(s') itself. With ``critic_lambda=0`` the target is eq. 22's
+        r + γ Σ_i ω_i Q̂_i with ω = π; the critic still regresses the taken joint action's Q (only with a Q baseline)
     :param critic_kwargs: ``d_model`` and ``n_layers`` of the critic
     :param stats_window_size: episodes averaged in the rollout logs
     :param tensorboard_log: tensorboard log folder (None: none)
@@ -172,6 +180,7 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         critic_warmup: int = 0,
         critic_epochs: int | None = None,
         critic_value_norm: bool = False,
+        critic_bootstrap: str = "taken",
         critic_kwargs: dict[str, Any] | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -212,6 +221,12 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
             )
         if critic_epochs is not None and (critic_epochs < 1 or baseline == "gae"):
             raise ValueError(f"critic_epochs must be ≥ 1 and needs a Q baseline (baseline={baseline!r}), got {critic_epochs}.")
+        if critic_bootstrap not in CRITIC_BOOTSTRAPS:
+            raise ValueError(f"critic_bootstrap must be one of {list(CRITIC_BOOTSTRAPS)}, got {critic_bootstrap!r}.")
+        if critic_bootstrap != "taken" and baseline == "gae":
+            raise ValueError(
+                f"critic_bootstrap={critic_bootstrap!r} shapes the Q critic's targets, which baseline='gae' does not have."
+            )
         if critic_value_norm and baseline == "gae":
             raise ValueError("critic_value_norm normalises the Q critic's targets, which baseline='gae' does not have.")
         if batch_size < 1 or n_steps < 1 or n_epochs < 1:
@@ -257,6 +272,7 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         self.critic_warmup = critic_warmup
         self.critic_epochs = critic_epochs
         self.critic_value_norm = critic_value_norm
+        self.critic_bootstrap = critic_bootstrap
         self.critic_kwargs = dict(critic_kwargs or {})
         self.state_dim: int | None = None
         self.state_source: str | None = None
@@ -477,14 +493,19 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
             masks_tensor = None if action_masks is None else th.as_tensor(action_masks, device=self.device)
             with th.no_grad():
                 next_actions = self.policy(last_obs, action_masks=masks_tensor)[0]  # a ~ π at the bootstrap state
-            self._critic_advantages_and_targets(rollout_buffer, next_actions, dones)
+            self._critic_advantages_and_targets(rollout_buffer, next_actions, dones, last_obs, masks_tensor)
         callback.update_locals(locals())
         callback.on_rollout_end()
         return True
 
     @th.no_grad()
     def _critic_advantages_and_targets(
-        self, buffer: TeamRolloutBuffer, next_actions: th.Tensor, last_dones: np.ndarray
+        self,
+        buffer: TeamRolloutBuffer,
+        next_actions: th.Tensor,
+        last_dones: np.ndarray,
+        last_obs: th.Tensor | None = None,
+        last_masks: th.Tensor | None = None,
     ) -> None:
         """Per-token advantages of the critic baselines and the critic's TD(λ) targets for one rollout.
 
@@ -494,6 +515,9 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         :param buffer: the filled rollout buffer (arrays still ``(T, E, ...)``)
         :param next_actions: ``(E, n · d)`` actions sampled at the observation after the last step
         :param last_dones: ``(E,)`` whether the last step ended an episode
+        :param last_obs: ``(E, n, obs_dim)`` the observation after the last step (``critic_bootstrap="expected"``
+            needs π there)
+        :param last_masks: its action masks (None: none)
         """
         assert self.critic is not None and self.critic_target is not None
         steps, n_envs = buffer.buffer_size, buffer.n_envs
@@ -507,12 +531,21 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         )
         q = self._q_units(self.critic(states, tokens))  # (T·E, L, m_max)
 
-        # TD(λ) targets on the taken joint actions, from the target network (COMA; our choice over eq. 22's form).
+        # TD(λ) targets from the target network, bootstrapping from the next taken joint action (COMA) or from
+        # eq. 22's expectation over π of the next step's Q̂.
         next_tokens = self.policy.actions_to_tokens(next_actions)
         last_states = th.as_tensor(self._last_states, device=self.device)
-        last_q = self._q_units(self.critic_target.joint_q(last_states, next_tokens))  # (E,)
-        q_target = self._q_units(self.critic_target.joint_q(states, tokens)).reshape(steps, n_envs)
-        next_q = th.cat([q_target[1:], last_q.unsqueeze(0)], dim=0)  # (T, E): Q̂(s_{t+1}, a_{t+1})
+        if self.critic_bootstrap == "expected":
+            assert last_obs is not None, "critic_bootstrap='expected' needs the observation after the rollout"
+            _, _, last_probs = self.policy.token_probs(last_obs, next_actions, last_masks)
+            context = self.critic_target.context
+            last_q = self._q_units(expected_bootstrap(self.critic_target(last_states, next_tokens), last_probs, context))
+            q_target = self._q_units(expected_bootstrap(self.critic_target(states, tokens), probs, context))
+        else:
+            last_q = self._q_units(self.critic_target.joint_q(last_states, next_tokens))  # (E,)
+            q_target = self._q_units(self.critic_target.joint_q(states, tokens))
+        q_target = q_target.reshape(steps, n_envs)
+        next_q = th.cat([q_target[1:], last_q.unsqueeze(0)], dim=0)  # (T, E): the bootstrap of s_{t+1}
         dones = np.concatenate([buffer.episode_starts[1:], np.asarray(last_dones, dtype=np.float32)[None]], axis=0)
         rewards = th.as_tensor(buffer.rewards.mean(-1), device=self.device)  # team reward (+ time-limit bootstrap)
         targets = td_lambda_targets(rewards, next_q, th.as_tensor(dones, device=self.device), self.gamma, self.critic_lambda)
