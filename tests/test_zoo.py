@@ -558,3 +558,33 @@ def test_samplers_move_policy_settings_into_policy_kwargs():
     maddpg = convert_maddpg_params({"net_arch": "small", "gumbel_tau": 0.5, "learning_rate": 1e-3})
     assert maddpg["policy_kwargs"] == {"net_arch": [64, 64], "gumbel_tau": 0.5}
     assert "policy_kwargs" not in convert_mappo_params({"learning_rate": 1e-3})
+
+
+TUNED_RECON = REPO / "zoo_configs" / "ma2dbt_escort_recon.yml"
+
+
+def test_the_tuned_recon_config_trains_with_its_settings_and_names_pages_that_exist(tmp_path: Path) -> None:
+    """``-conf zoo_configs/ma2dbt_escort_recon.yml``: the zoo builds MA2DBT on the recon level with every
+    setting of the file; each page its comments cite as evidence is in docs/results/."""
+    import re
+
+    from sb3_ma2dbt import MA2DBT
+
+    text = TUNED_RECON.read_text()
+    pages = {name.replace("..._", "escort_learning_recon_300k_") for name in re.findall(r"[\w.\-]+\.md", text)}
+    assert len(pages) >= 10
+    assert all((REPO / "docs" / "results" / page).is_file() for page in pages), sorted(
+        p for p in pages if not (REPO / "docs" / "results" / p).is_file()
+    )
+    done = _cli("train", "--algo", "ma2dbt", "--env", "EscortEnv-v0", "-conf", str(TUNED_RECON), "-n", "1024",
+                "-f", "logs", "--seed", "0", cwd=tmp_path)  # fmt: skip
+    assert done.returncode == 0, done.stderr[-3000:]
+    model = MA2DBT.load(tmp_path / "logs" / "ma2dbt" / "EscortEnv-v0_1" / "EscortEnv-v0.zip", device="cpu")
+    config = yaml.safe_load(TUNED_RECON.read_text())["EscortEnv-v0"]
+    assert (model.n_steps, model.batch_size, model.n_epochs, model.n_envs) == (128, 256, 5, config["n_envs"])
+    assert (model.gamma, model.ent_coef, model.max_grad_norm, model.baseline) == (0.995, 0.003, 0.5, "gae")
+    assert model.policy.use_value_norm
+    assert model.lr_schedule(1.0) == pytest.approx(1e-3) and model.lr_schedule(0.5) == pytest.approx(5e-4)
+    saved = yaml.load((tmp_path / "logs" / "ma2dbt" / "EscortEnv-v0_1" / "EscortEnv-v0" / "config.yml").read_text(),
+                      Loader=yaml.UnsafeLoader)  # fmt: skip
+    assert dict(saved)["env_kwargs"] == {"level": "recon", "max_cycles": 1000}
