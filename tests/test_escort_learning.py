@@ -70,6 +70,21 @@ def test_linear_schedules_like_the_zoo():
         bench.with_schedules({"learning_rate": "1e-3"})
 
 
+def _stop_at_evaluation(monkeypatch, call: int):
+    """Make the benchmark's ``call``-th evaluation raise KeyboardInterrupt (a run stopped there); return the real
+    ``evaluate`` to put back."""
+    evaluate, calls = bench.evaluate, []
+
+    def interrupted(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == call:
+            raise KeyboardInterrupt
+        return evaluate(*args, **kwargs)
+
+    monkeypatch.setattr(bench, "evaluate", interrupted)
+    return evaluate
+
+
 def test_an_interrupted_run_resumes_from_its_last_evaluation_point(tmp_path, monkeypatch):
     path = tmp_path / "recon" / "seed_0.json"
     task = {
@@ -83,15 +98,7 @@ def test_an_interrupted_run_resumes_from_its_last_evaluation_point(tmp_path, mon
         "env_kwargs": {"max_cycles": 40},
         "path": str(path),
     }
-    evaluate, calls = bench.evaluate, []
-
-    def interrupted(*args, **kwargs):
-        calls.append(1)
-        if len(calls) == 5:  # the point at 256 team-steps: the last checkpoint is the one at 128
-            raise KeyboardInterrupt
-        return evaluate(*args, **kwargs)
-
-    monkeypatch.setattr(bench, "evaluate", interrupted)
+    evaluate = _stop_at_evaluation(monkeypatch, 5)  # the point at 256 team-steps: the last checkpoint is at 128
     with pytest.raises(KeyboardInterrupt):
         bench.train_run(task)
     checkpoint, progress = bench._checkpoint_paths(path)
@@ -471,15 +478,7 @@ def test_an_interrupted_curriculum_run_resumes_in_its_stage(tmp_path, monkeypatc
     resumed run switches to jam3 at once, and its stages start where an uninterrupted run's do."""
     path = tmp_path / "full" / "seed_0.json"
     task = _curriculum_task(path)
-    evaluate, calls = bench.evaluate, []
-
-    def interrupted(*args, **kwargs):
-        calls.append(1)
-        if len(calls) == 5:
-            raise KeyboardInterrupt
-        return evaluate(*args, **kwargs)
-
-    monkeypatch.setattr(bench, "evaluate", interrupted)
+    evaluate = _stop_at_evaluation(monkeypatch, 5)
     with pytest.raises(KeyboardInterrupt):
         bench.train_run(task)
     _, progress = bench._checkpoint_paths(path)

@@ -1080,6 +1080,16 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def page_argv(argv: list[str]) -> list[str]:
+    """The command line a page shows: what made its numbers, without ``--note TEXT`` and ``--render-only``.
+
+    :param argv: the command's arguments
+    :return: them, less the note and the re-render flag
+    """
+    shown = [a for i, a in enumerate(argv) if a != "--note" and (i == 0 or argv[i - 1] != "--note")]
+    return [a for a in shown if not a.startswith("--note=") and a != "--render-only"]
+
+
 def _tasks(
     args: argparse.Namespace, hyperparams: dict[str, Any], env_kwargs: dict[str, Any], curriculum: list[dict[str, Any]]
 ) -> list[dict[str, Any]]:
@@ -1176,8 +1186,7 @@ def main(argv: list[str] | None = None) -> None:
             "scripted": evaluate_scripted(level, episodes, kwargs),
         }
     out = pathlib.Path(args.out)
-    shown = [a for i, a in enumerate(argv) if a != "--note" and (i == 0 or argv[i - 1] != "--note")]
-    shown = [a for a in shown if not a.startswith("--note=") and a != "--render-only"]
+    shown = page_argv(argv)
     page = render(records, refs, shown, out, note=args.note)
     out.parent.mkdir(parents=True, exist_ok=True)
     write_atomic(out, page)

@@ -422,6 +422,8 @@ def main(argv: list[str] | None = None) -> None:
     """
     import torch as th
 
+    from sb3_ma2dbt.benchmarks.escort_learning import page_argv
+
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = _parser()
     args = parser.parse_args(argv)
@@ -442,8 +444,7 @@ def main(argv: list[str] | None = None) -> None:
             result = measure(pathlib.Path(args.runs), args.level, args.episodes, args.gammas, args.seeds)
         except ValueError as error:
             parser.error(str(error))
-    shown = [a for i, a in enumerate(argv) if a != "--note" and (i == 0 or argv[i - 1] != "--note")]
-    shown = [a for a in shown if not a.startswith("--note=") and a != "--render-only"]
+    shown = page_argv(argv)
     page = render(result, shown, note=args.note)
     out.parent.mkdir(parents=True, exist_ok=True)
     write_atomic(out, page)
