@@ -138,7 +138,9 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         over the team-step's tokens of these expectations, for the ``"prefix"`` context (``counterfactual_prefix``)
         the first token's, which is V̂(s') itself. With ``critic_lambda=0`` the target is eq. 22's
         r + γ Σ_i ω_i Q̂_i with ω = π; the critic still regresses the taken joint action's Q (only with a Q baseline)
-    :param critic_kwargs: ``d_model`` and ``n_layers`` of the critic
+    :param critic_kwargs: ``d_model`` and ``n_layers`` of the critic, and ``agent_obs`` (True: each token also sees
+        its own agent's observation, the agent's input of the paper's Fig. 3; default False: the state and the
+        other tokens' actions only)
     :param stats_window_size: episodes averaged in the rollout logs
     :param tensorboard_log: tensorboard log folder (None: none)
     :param policy_kwargs: keyword arguments of the policy (``d_model``, ``n_blocks``, ``block``,
@@ -342,6 +344,10 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         context = get_baseline(self.baseline).context
         policy = self.policy
 
+        kwargs = dict(self.critic_kwargs)
+        if kwargs.pop("agent_obs", False):  # each token also sees its agent's observation (Fig. 3)
+            kwargs.update(obs_dim=int(self.observation_space.shape[-1]), tok_agent=policy.tok_agent)  # type: ignore[index]
+
         def make() -> TokenQCritic:
             return TokenQCritic(
                 int(self.state_dim),  # type: ignore[arg-type]
@@ -349,7 +355,7 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
                 policy.tok_col_valid,
                 policy.n_options,
                 context=context,
-                **self.critic_kwargs,
+                **kwargs,
             ).to(self.device)
 
         self.critic = make()
@@ -525,11 +531,9 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         def flat(array: np.ndarray) -> th.Tensor:
             return th.as_tensor(array.reshape(steps * n_envs, *array.shape[2:]), device=self.device)
 
-        states = flat(buffer.states)
-        values, tokens, probs = self.policy.token_probs(
-            flat(buffer.observations), flat(buffer.actions), flat(buffer.action_masks)
-        )
-        q = self._q_units(self.critic(states, tokens))  # (T·E, L, m_max)
+        states, obs = flat(buffer.states), flat(buffer.observations)
+        values, tokens, probs = self.policy.token_probs(obs, flat(buffer.actions), flat(buffer.action_masks))
+        q = self._q_units(self.critic(states, tokens, obs))  # (T·E, L, m_max)
 
         # TD(λ) targets from the target network, bootstrapping from the next taken joint action (COMA) or from
         # eq. 22's expectation over π of the next step's Q̂.
@@ -538,12 +542,12 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         if self.critic_bootstrap == "expected":
             assert last_obs is not None, "critic_bootstrap='expected' needs the observation after the rollout"
             _, _, last_probs = self.policy.token_probs(last_obs, next_actions, last_masks)
-            context = self.critic_target.context
-            last_q = self._q_units(expected_bootstrap(self.critic_target(last_states, next_tokens), last_probs, context))
-            q_target = self._q_units(expected_bootstrap(self.critic_target(states, tokens), probs, context))
+            context, target = self.critic_target.context, self.critic_target
+            last_q = self._q_units(expected_bootstrap(target(last_states, next_tokens, last_obs), last_probs, context))
+            q_target = self._q_units(expected_bootstrap(target(states, tokens, obs), probs, context))
         else:
-            last_q = self._q_units(self.critic_target.joint_q(last_states, next_tokens))  # (E,)
-            q_target = self._q_units(self.critic_target.joint_q(states, tokens))
+            last_q = self._q_units(self.critic_target.joint_q(last_states, next_tokens, last_obs))  # (E,)
+            q_target = self._q_units(self.critic_target.joint_q(states, tokens, obs))
         q_target = q_target.reshape(steps, n_envs)
         next_q = th.cat([q_target[1:], last_q.unsqueeze(0)], dim=0)  # (T, E): the bootstrap of s_{t+1}
         dones = np.concatenate([buffer.episode_starts[1:], np.asarray(last_dones, dtype=np.float32)[None]], axis=0)
@@ -551,7 +555,7 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         targets = td_lambda_targets(rewards, next_q, th.as_tensor(dones, device=self.device), self.gamma, self.critic_lambda)
         buffer.critic_targets = targets.cpu().numpy().astype(np.float32)
 
-        q_joint = self._q_units(self.critic.joint_q(states, tokens))  # (T·E,)
+        q_joint = self._q_units(self.critic.joint_q(states, tokens, obs))  # (T·E,)
         outputs = CriticOutputs(
             q=q, q_joint=q_joint, probs=probs, tokens=tokens, values=values, token_agent=self.policy.tok_agent
         )
@@ -697,7 +701,7 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         :return: the critic loss
         """
         assert self.critic is not None and self.critic_target is not None and self.critic_optimizer is not None
-        q_taken = self.critic.taken(data.states, self.policy.actions_to_tokens(data.actions))  # (B, L)
+        q_taken = self.critic.taken(data.states, self.policy.actions_to_tokens(data.actions), data.observations)  # (B, L)
         targets = data.critic_targets if self.q_norm is None else self.q_norm.normalize(data.critic_targets)
         critic_loss = F.mse_loss(q_taken, targets.unsqueeze(-1).expand_as(q_taken))
         self.critic_optimizer.zero_grad()
