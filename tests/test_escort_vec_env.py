@@ -307,7 +307,7 @@ def test_reward_terms_make_up_the_reward_and_add_up_to_the_episode_metrics(level
     for t in range(600):
         actions = _actions(fast.nvec_agent, n_agents, 3, rng, 0.8, NORTH)
         _, rew, done, infos = fast.step(actions)
-        _, rew_slow, _, _ = slow.step(actions)
+        slow.step(actions)
         terms, weighted = fast.reward_terms(), fast.reward_terms(weighted=True)
         assert np.allclose(terms, slow.reward_terms(), atol=1e-9), t
         assert np.allclose(weighted.sum(axis=1), rew, rtol=1e-5, atol=1e-5), t  # the float32 team reward

@@ -49,7 +49,7 @@ def test_the_page_of_a_tiny_runs_folder(tmp_path):
     argv += ["policy_kwargs:dict(d_model=16)"]
     escort_learning.main(argv)
     out = tmp_path / "terms.md"
-    reward_terms.main(["--runs", str(runs), "--episodes", "3", "--gammas", "0.9", "1.0", "--out", str(out)])
+    reward_terms.main(["--runs", str(runs), "--episodes", "2", "--gammas", "0.9", "1.0", "--out", str(out)])
     page, data = out.read_text(), json.loads(out.with_suffix(".json").read_text())
     assert data["gamma"] == 0.99 and data["gammas"] == [0.9, 0.99, 1.0]
     assert [s["seed"] for s in data["seeds"]] == [0, 1]
@@ -57,11 +57,19 @@ def test_the_page_of_a_tiny_runs_folder(tmp_path):
     # The final policy's undiscounted return and success are what the escort pages' evaluation measures
     from sb3_ma2dbt import MA2DBT
 
+    import torch as th
+
     model = MA2DBT.load(runs / "recon" / "seed_1.zip")
-    ref = escort_learning.evaluate(model, "recon", 3, {"max_cycles": 60})
+    th.manual_seed(escort_learning.EVAL_SEED)
+    ref = escort_learning.evaluate(model, "recon", 2, {"max_cycles": 60})
     final = data["seeds"][1]["final"]
     assert final["return"]["1.0"] == pytest.approx(np.mean(ref["return"]), rel=1e-5)
     assert final["success"] == pytest.approx(np.mean(ref["success"]))
+    # with the pages' sampling seed and episodes: the run's own last curve point (taken after the final update, on
+    # the policy that is saved, also when the budget is a whole number of rollouts as here), the same numbers
+    last = json.loads((runs / "recon" / "seed_1.json").read_text())["curve"][-1]["sampled"]
+    assert final["return"]["1.0"] == pytest.approx(last["return"], rel=1e-5)
+    assert final["episode_length"] == pytest.approx(last["episode_length"])
     for policy in (final, data["references"]["scripted"], data["references"]["random"]):
         for g in ("0.9", "0.99", "1.0"):
             assert sum(policy["discounted"][g].values()) == pytest.approx(policy["return"][g])

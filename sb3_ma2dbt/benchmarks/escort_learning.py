@@ -260,7 +260,9 @@ def train_run(task: dict[str, Any]) -> dict[str, Any]:
 
     class Every(BaseCallback):
         def _on_step(self) -> bool:
-            if self.num_timesteps >= (len(curve)) * task["eval_every"]:
+            # A point inside the last rollout would see the policy before its final update: the final point is
+            # taken after learn() instead, on the policy that is saved.
+            if len(curve) * task["eval_every"] <= self.num_timesteps < task["budget"]:
                 point()
             return True
 

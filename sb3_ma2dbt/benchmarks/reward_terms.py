@@ -141,7 +141,8 @@ def summarise(episodes: list[dict[str, Any]], gammas: Sequence[float]) -> dict[s
 def evaluate_zip(
     path: pathlib.Path, level: str, episodes: int, env_kwargs: dict[str, Any], gammas: Sequence[float]
 ) -> dict[str, Any]:
-    """One saved policy, sampled, on the held-out evaluation layouts of the escort-learning pages.
+    """One saved policy, sampled, on the held-out evaluation layouts of the escort-learning pages, with their
+    sampling seed (the final zip's success is the last point of its page's curve).
 
     :param path: the model zip
     :param level: the escort level
@@ -155,8 +156,11 @@ def evaluate_zip(
     from sb3_ma2dbt.common.evaluation import model_batch_act
     from sb3_ma2dbt.evaluate import load_model
 
+    import torch as th
+
     _, model = load_model(path)
     venv = EscortVecEnv(episodes, seed=EVAL_SEED, level=level, **env_kwargs)
+    th.manual_seed(EVAL_SEED)  # the sampling seed of the escort pages' evaluations: their curve's numbers again
     summary = summarise(play_with_terms(model_batch_act(model, False), venv), gammas)
     venv.close()
     return summary
