@@ -93,3 +93,21 @@ def test_compare_gives_curve_means_steadiness_and_welchs_interval(tmp_path, caps
     half = stats.t.ppf(0.975, df) * math.sqrt(va + vb)
     diff = np.mean(a) - np.mean(b)
     assert f"A - B: {diff:+.3f}, Welch 95% interval [{diff - half:.3f}, {diff + half:.3f}]" in out
+
+
+def test_a_curriculum_page_says_its_stages(tmp_path):
+    base = {"n_steps": 128}
+    plain = [_run(0, [(0.1, None), (0.2, None)], base, level="full")]
+    stages = [{"level": "recon", "max_steps": 5}, {"level": "full"}]
+    staged = [{**_run(0, [(0.0, None), (0.3, None)], base, level="full"), "curriculum": stages}]
+    refs = {"full": {"random": {"completion": [0.0]}, "scripted": {"completion": [0.9]}}}
+    for name, runs in (("escort_learning_p", plain), ("escort_learning_q", staged)):
+        for r in runs:
+            for row in r["curve"]:
+                row["sampled"]["completion"] = row["sampled"].pop("success")
+        (tmp_path / f"{name}.json").write_text(json.dumps({"runs": runs, "references": refs}))
+    out = tmp_path / "summary.md"
+    escort_summary.main(["--level", "full", "--pages", str(tmp_path / "escort_learning*.json"), "--out", str(out)])
+    rows = {line.split("]")[0][3:]: line for line in out.read_text().splitlines() if line.startswith("| [")}
+    assert "curriculum `recon:max_steps=5 full`" in rows["escort_learning_q.md"]
+    assert "curriculum" not in rows["escort_learning_p.md"]

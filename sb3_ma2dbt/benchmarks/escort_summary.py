@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_ma2dbt.benchmarks.escort_learning import GOALS, LEVELS, METRICS, _cell, best_point, t_interval
+from sb3_ma2dbt.benchmarks.escort_learning import GOALS, LEVELS, METRICS, _cell, _stage_text, best_point, t_interval
 from sb3_ma2dbt.common.save_util import write_atomic
 
 DEFAULT_PAGES = "docs/results/escort_learning*.json"
@@ -52,7 +52,8 @@ def page_row(path: pathlib.Path, level: str) -> dict[str, Any] | None:
 
     :param path: the page's JSON (``{"runs": [...], "references": {...}}``)
     :param level: the level
-    :return: ``page``, ``hyperparams`` (with ``n_envs``), ``env_kwargs``, ``warm_start``, ``budgets`` (the
+    :return: ``page``, ``hyperparams`` (with ``n_envs``), ``env_kwargs``, ``warm_start``, ``curriculum`` (its
+        stages, empty without one), ``budgets`` (the
         runs' final team-steps), ``seeds``, ``final`` (one goal value per seed), ``best`` (the same at the validation
         choice, or None), ``references``
     """
@@ -69,6 +70,7 @@ def page_row(path: pathlib.Path, level: str) -> dict[str, Any] | None:
         "hyperparams": {**runs[0]["hyperparams"], "n_envs": runs[0].get("n_envs")},
         "env_kwargs": runs[0].get("env_kwargs", {}),
         "warm_start": bool(runs[0].get("warm_start_result")),
+        "curriculum": runs[0].get("curriculum") or [],
         "budgets": sorted({int(r["curve"][-1]["team_steps"]) for r in runs}),
         "seeds": [r["seed"] for r in runs],
         "final": [r["curve"][-1]["sampled"][key] for r in runs],
@@ -137,6 +139,8 @@ def render(rows: list[dict[str, Any]], level: str, command: str) -> str:
             if repr(_setting(row, k, defaults)) != repr(shared.get(k, defaults.get(k, "<default>")))
         ]
         differs += ["env " + _setting_text(k, v) for k, v in sorted(row["env_kwargs"].items()) if k != "max_cycles"]
+        if row["curriculum"]:
+            differs.append("curriculum `" + " ".join(_stage_text(stage) for stage in row["curriculum"]) + "`")
         budgets = "/".join(f"{b:,}" for b in row["budgets"])
         best = _cell(row["best"]) if row["best"] else "–"
         lines.append(
