@@ -54,6 +54,12 @@ def test_the_page_of_a_tiny_runs_folder(tmp_path):
     assert data["gamma"] == 0.99 and data["gammas"] == [0.9, 0.99, 1.0]
     assert [s["seed"] for s in data["seeds"]] == [0, 1]
     assert "## Reward terms, discounted (γ = 0.99)" in page and "| 0.99 (the runs') |" in page
+    assert "## What the reward pays the scripted policy for succeeding" in page
+    groups = data["scripted_by_outcome"]
+    counted = sum(groups[k]["episodes"] for k in ("success", "failure") if groups[k])
+    assert counted == 2 and data["references"]["scripted"]["success"] == pytest.approx(
+        (groups["success"] or {"episodes": 0})["episodes"] / 2
+    )
     # The final policy's undiscounted return and success are what the escort pages' evaluation measures
     from sb3_ma2dbt import MA2DBT
 
@@ -75,6 +81,28 @@ def test_the_page_of_a_tiny_runs_folder(tmp_path):
             assert sum(policy["discounted"][g].values()) == pytest.approx(policy["return"][g])
     with pytest.raises(SystemExit):
         reward_terms.main(["--runs", str(tmp_path / "missing"), "--out", str(out)])
+
+
+def test_by_outcome_splits_the_episodes_by_success():
+    def episode(rewards, success):
+        terms = np.zeros((len(rewards), len(TERMS)))
+        terms[:, TERMS.index("jam")] = rewards
+        return {"terms": terms, "rewards": np.asarray(rewards, float), "metrics": {"success": success}}
+
+    # two failures (long, shaping only) and one success (short): by hand, gamma 0.5 and undiscounted
+    episodes = [episode([1.0, 1.0, 1.0, 1.0], 0.0), episode([2.0, 2.0], 1.0), episode([0.0, 0.0, 4.0, 0.0], 0.0)]
+    out = reward_terms.by_outcome(episodes, [0.5, 1.0])
+    assert out["success"]["episodes"] == 1 and out["failure"]["episodes"] == 2
+    assert out["success"]["return"]["0.5"] == pytest.approx(2.0 + 0.5 * 2.0)
+    # failures: 1 + 0.5 + 0.25 + 0.125 = 1.875 and 0.25 * 4 = 1.0, mean 1.4375; undiscounted (4 + 4) / 2
+    assert out["failure"]["return"]["0.5"] == pytest.approx(1.4375)
+    assert out["failure"]["undiscounted"]["jam"] == pytest.approx(4.0)
+    assert out["failure"]["episode_length"] == 4.0 and out["success"]["success"] == 1.0
+    assert reward_terms.by_outcome(episodes[:1], [1.0])["success"] is None
+    section = "\n".join(reward_terms._outcome_section(out, 0.5))
+    assert "1 succeeded, 2 steps on average, 2 failed, 4 steps on average" in section
+    assert "| `jam` | 3.000 | 4.000 | 1.438 | 4.000 |" in section
+    assert "worth +1.562 against a failing one at γ = 0.5 (2.09x) and +0.000 undiscounted" in section
 
 
 def test_spearman_of_a_constant_is_nan_without_a_warning(recwarn):

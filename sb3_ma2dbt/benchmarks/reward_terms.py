@@ -15,7 +15,10 @@ team collects on the way. This script measures that on the runs of
 - it reports per seed the success and the discounted return of both policies, the change final − best of every
   term with a paired 95% t-interval over seeds, and, per ``gamma``, how well the discounted return ranks the
   policies by success (Spearman's rank correlation over all the policies evaluated, and the share of seeds whose
-  best-versus-final order the discounted return gets right).
+  best-versus-final order the discounted return gets right);
+- it splits the scripted policy's episodes into those that succeeded and those that failed, per term, discounted and
+  not: what the reward pays for succeeding, where a success ends the episode and a failure keeps collecting the
+  per-step shaping to ``max_cycles``.
 
 Nothing is trained. Command (the page of the 12-seed recon runs)::
 
@@ -136,6 +139,23 @@ def summarise(episodes: list[dict[str, Any]], gammas: Sequence[float]) -> dict[s
         },
         "return": {repr(float(g)): float(disc[:, j].sum(axis=1).mean()) for j, g in enumerate(gammas)},
     }
+
+
+def by_outcome(episodes: list[dict[str, Any]], gammas: Sequence[float]) -> dict[str, Any]:
+    """:func:`summarise` separately over the episodes that succeeded and those that did not.
+
+    On a level whose episode ends with the success, a failing episode runs on to ``max_cycles`` and keeps
+    collecting the per-step shaping (``jam``, ``hold``), so its return can match a succeeding one's: this split shows
+    how much more the reward pays for succeeding, per term and per ``gamma``.
+
+    :param episodes: from :func:`play_with_terms` or :func:`scripted_with_terms`
+    :param gammas: discount factors
+    :return: ``"success"`` and ``"failure"``: the summary of that group with its ``"episodes"`` count, or ``None``
+        when no episode fell in it
+    """
+    groups = {"success": [e for e in episodes if e["metrics"]["success"] > 0]}
+    groups["failure"] = [e for e in episodes if e["metrics"]["success"] <= 0]
+    return {k: ({"episodes": len(v), **summarise(v, gammas)} if v else None) for k, v in groups.items()}
 
 
 def evaluate_zip(
@@ -329,7 +349,54 @@ def render(result: dict[str, Any], argv: list[str], note: str = "") -> str:
         f"Success final − best: {_interval_text(*success_diff, digits=2)}.",
         "",
     ]
+    if result.get("scripted_by_outcome"):
+        lines += _outcome_section(result["scripted_by_outcome"], gamma)
     return "\n".join(lines) + "\n"
+
+
+def _outcome_section(outcome: dict[str, Any], gamma: float) -> list[str]:
+    """The page's section on the scripted policy's succeeding and failing episodes (:func:`by_outcome`).
+
+    :param outcome: ``result["scripted_by_outcome"]``
+    :param gamma: the runs' discount factor
+    :return: Markdown lines
+    """
+    from envs.escort.reward import TERMS
+
+    g = repr(float(gamma))
+    groups = [(k, v) for k, v in (("succeeded", outcome["success"]), ("failed", outcome["failure"])) if v]
+    head = " | ".join(f"{k} (γ = {gamma}) | {k} (undiscounted)" for k, _ in groups)
+    lines = [
+        "## What the reward pays the scripted policy for succeeding",
+        "",
+        "The scripted policy's evaluation episodes split by outcome: "
+        + ", ".join(f"{v['episodes']} {k}, {v['episode_length']:.0f} steps on average" for k, v in groups)
+        + ". A succeeding episode ends at the release; a failing one runs on and keeps collecting the per-step terms. "
+        "Mean per episode of the group.",
+        "",
+        f"| term | {head} |",
+        "|---|" + "---:|" * (2 * len(groups)),
+    ]
+    for name in (*TERMS, "total"):
+        cells = []
+        for _, v in groups:
+            if name == "total":
+                cells += [v["return"][g], v["return"]["1.0"]]
+            else:
+                cells += [v["discounted"][g][name], v["undiscounted"][name]]
+        label = f"**{name}**" if name == "total" else f"`{name}`"
+        lines.append(f"| {label} | " + " | ".join(f"{c:.3f}" for c in cells) + " |")
+    if len(groups) == 2:
+        won, lost = outcome["success"]["return"], outcome["failure"]["return"]
+        lines += [
+            "",
+            f"A succeeding episode is worth {won[g] - lost[g]:+.3f} against a failing one at γ = {gamma} "
+            f"({won[g] / lost[g]:.2f}x) and {won['1.0'] - lost['1.0']:+.3f} undiscounted."
+            if lost[g] > 0
+            else f"A succeeding episode is worth {won[g] - lost[g]:+.3f} against a failing one at γ = {gamma} "
+            f"and {won['1.0'] - lost['1.0']:+.3f} undiscounted.",
+        ]
+    return [*lines, ""]
 
 
 def measure(
@@ -385,7 +452,8 @@ def measure(
     venv = EscortVecEnv(episodes, seed=EVAL_SEED, level=level, **env_kwargs)
     random = summarise(play_with_terms(random_batch_act(venv.nvec_agent, venv.n_agents, seed=EVAL_SEED), venv), gammas)
     venv.close()
-    scripted = summarise(scripted_with_terms(level, [EVAL_SEED + j for j in range(episodes)], env_kwargs), gammas)
+    scripted_episodes = scripted_with_terms(level, [EVAL_SEED + j for j in range(episodes)], env_kwargs)
+    scripted = summarise(scripted_episodes, gammas)
     return {
         "runs": str(runs),
         "level": level,
@@ -396,6 +464,7 @@ def measure(
         "env_kwargs": env_kwargs,
         "seeds": seeds_out,
         "references": {"random": random, "scripted": scripted},
+        "scripted_by_outcome": by_outcome(scripted_episodes, gammas),
         "wall_s": time.perf_counter() - start,
         "date": str(datetime.date.today()),
     }
