@@ -30,6 +30,7 @@ ODD_WEIGHTS = {
     "reward_safe": 0.11,
     "reward_loss": 3.3,
     "reward_success": 7.7,
+    "reward_blind": 0.29,
 }
 # Each UAV leans toward one flight direction (north at the radars; south and sideways to the map's edges).
 LEAN = [2, 3, 3, 0, 3, 1]
@@ -72,7 +73,7 @@ def _assert_same_reward_terms(ref, fast, where):
     """The step's reward terms (``envs/escort/reward.py``): the numpy step's and the ones C wrote (``SD_TERM_*``)."""
     terms_c = fast._fast.sd[fast_step.SD_TERMS]
     np.testing.assert_allclose(terms_c, ref._reward_terms, rtol=1e-12, atol=1e-12, err_msg=where)
-    discrete = [TERMS.index(name) for name in ("recon", "safe", "losses", "success")]
+    discrete = [TERMS.index(name) for name in ("recon", "safe", "losses", "success", "blind")]
     assert np.array_equal(terms_c[discrete], ref._reward_terms[discrete]), where
 
 

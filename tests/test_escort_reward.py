@@ -45,6 +45,11 @@ def _hand_reward(env, before: dict, success: bool) -> tuple[float, dict]:
     terms["safe"] = int(env.point_safe)
     terms["losses"] = before["alive"] - int(np.count_nonzero(alive))
     terms["success"] = int(success)
+    terms["blind"] = int(sum(pd < cfg.safe_pd for pd, c in zip(env.pd_point, env.covers) if c))
+    # a covering radar sees the point unjammed (its nominal range reaches it), so only jamming blinds one, and the
+    # point is safe exactly when every covering radar is blind (the others do not see it)
+    assert terms["blind"] == 0 or env._any_jamming
+    assert bool(terms["safe"]) == (terms["blind"] == int(np.count_nonzero(env.covers)))
     reward = (
         w["reward_closing"] * terms["closing_km"]
         + w["reward_hold"] * terms["hold"]
@@ -53,6 +58,7 @@ def _hand_reward(env, before: dict, success: bool) -> tuple[float, dict]:
         + w["reward_safe"] * terms["safe"]
         - w["reward_loss"] * terms["losses"]
         + w["reward_success"] * terms["success"]
+        + w["reward_blind"] * terms["blind"]
     )
     return reward, terms
 
@@ -116,14 +122,14 @@ def test_scripted_episodes_reward_safety_and_success_as_written(fast):
         policy.reset()
         for name, value in _run(env, policy, seed, env.max_cycles, one_episode=True).items():
             seen[name] += value
-    assert seen["safe"] > 0 and seen["success"] >= 1 and seen["jam"] > 0
+    assert seen["safe"] > 0 and seen["success"] >= 1 and seen["jam"] > 0 and seen["blind"] > seen["safe"]
 
 
 def test_weights_follow_the_config_and_a_batch_adds_up_as_one_step():
     env = parallel_env(**ODD_WEIGHTS)
     w = weights(env.cfg)
-    expected = [0.037, 0.0071, 0.023, 1.9, 0.11, -3.3, 7.7]  # ODD_WEIGHTS in TERMS order, the loss negated
-    assert TERMS == ("closing_km", "hold", "jam", "recon", "safe", "losses", "success")
+    expected = [0.037, 0.0071, 0.023, 1.9, 0.11, -3.3, 7.7, 0.29]  # ODD_WEIGHTS in TERMS order, the loss negated
+    assert TERMS == ("closing_km", "hold", "jam", "recon", "safe", "losses", "success", "blind")
     assert w.tolist() == expected
     rng = np.random.default_rng(0)
     batch = rng.uniform(0.0, 3.0, size=(5, len(TERMS)))
@@ -132,5 +138,16 @@ def test_weights_follow_the_config_and_a_batch_adds_up_as_one_step():
     for row, total in zip(batch, sums):
         assert team_reward(row, w) == total  # bit for bit: the same additions in the same order
         assert total == pytest.approx(sum(x * v for x, v in zip(row, expected)), rel=1e-12)
-    with pytest.raises(ValueError, match="7 reward terms"):
+    with pytest.raises(ValueError, match="8 reward terms"):
         team_reward(batch[:, :3], w)
+
+
+def test_the_blind_term_is_off_by_default_and_leaves_the_thesis_reward_bit_for_bit():
+    w = weights(parallel_env().cfg)
+    assert w[TERMS.index("blind")] == 0.0 and TERMS[-1] == "blind"
+    rng = np.random.default_rng(1)
+    for row in rng.uniform(0.0, 5.0, size=(20, len(TERMS))):
+        thesis = row[0] * w[0]
+        for i in range(1, len(TERMS) - 1):  # the seven terms of the thesis' reward, in order
+            thesis += row[i] * w[i]
+        assert team_reward(row, w) == thesis

@@ -129,3 +129,17 @@ def test_render_only_writes_the_page_again_from_its_json_with_a_note(tmp_path):
     assert "Why it ran." in page and "--render-only" not in page and "--note" not in page and EVAL_SEED == 1_000_000
     assert "| 0 | 64 | 0.75 → 0.50 | 10 → 10 | 1.500 → 1.000 | 3.00 → 2.00 | yes |" in page
     assert "date 2026-01-01" in page
+
+
+def test_a_page_measured_before_a_term_existed_renders_without_it(tmp_path):
+    old_terms = [name for name in TERMS if name != "blind"]  # the JSON of a page measured before the blind term
+    fake = {"success": 0.5, "episode_length": 10.0, "undiscounted": dict.fromkeys(old_terms, 0.0)}
+    fake["discounted"] = {"0.99": dict.fromkeys(old_terms, 0.0), "1.0": dict.fromkeys(old_terms, 0.0)}
+    fake["return"] = {"0.99": 1.0, "1.0": 2.0}
+    result = {
+        "runs": "r", "level": "recon", "episodes": 2, "gamma": 0.99, "gammas": [0.99, 1.0], "hyperparams": {},
+        "env_kwargs": {}, "wall_s": 1.0, "date": "2026-01-01", "references": {"random": fake, "scripted": fake},
+        "seeds": [{"seed": 0, "best_team_steps": 64, "best": fake, "final": fake}],
+    }  # fmt: skip
+    page = reward_terms.render(result, ["--runs", "r"])
+    assert "| `success` |" in page and "`blind`" not in page

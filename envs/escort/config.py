@@ -94,6 +94,7 @@ class EscortConfig:
     reward_safe: float = 0.05  # per step while the release point is safe
     reward_loss: float = 2.0  # subtracted per UAV destroyed
     reward_success: float = 10.0  # on release (level "recon": on locating every covering radar)
+    reward_blind: float = 0.0  # per step, times the covering radars that do not see the bomber at the point (off)
 
     @property
     def wavelength_m(self) -> float:

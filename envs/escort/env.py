@@ -203,6 +203,9 @@ One team reward, the same for every agent (thesis 3.2.3), per step:
 * success: ``reward_success = +10`` on release (level ``recon``: on locating every covering
   radar). Not in the thesis: the episode ends at release, and without it the per-step safe
   reward would make completing the mission a loss of future reward.
+* blinding (not in the thesis, off by default): ``reward_blind = 0`` per step times the number of
+  covering radars that do not see the bomber at the release point (``P_d < safe_pd``); when all
+  of them are blind the point is safe.
 
 The reward is the weighted sum of these terms, computed in one place for the numpy and the compiled
 step (``envs/escort/reward.py``).
@@ -824,7 +827,8 @@ class EscortEnv(ParallelEnv):
         closing_km, hold = self._approach_terms(nearest, self._nearest)
         self._nearest = nearest
         terms = self._reward_terms
-        terms[:] = (closing_km, hold, jam, newly_ranked, self.point_safe, n_killed, success)
+        blind = int(np.count_nonzero(self.pd_point[self.covers] < cfg.safe_pd))
+        terms[:] = (closing_km, hold, jam, newly_ranked, self.point_safe, n_killed, success, blind)
         reward = team_reward(terms, self._reward_weights)
 
         terminated = success or not self._any_alive

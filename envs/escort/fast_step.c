@@ -576,6 +576,7 @@ static void phase_finish(const i64 *P) {
     const double *pos = PTR(const double, UAV_POS), *scan_u = PTR(const double, SCAN_U), *dt = PTR(const double, W_DT);
     const double *speed = PTR(const double, SPEED), *jam_power = PTR(const double, JAM_POWER);
     const double *jam_effect = PTR(const double, JAM_EFFECT), *est = PTR(const double, ESTIMATE);
+    const double *pd_point = PTR(const double, PD_POINT);
     const double *tpl = PTR(const double, SLOT_TEMPLATE), *dirs = PTR(const double, DIRS);
     double *bomber = PTR(double, BOMBER_POS), *nearest = PTR(double, NEAREST);
     double *rowx = PTR(double, W_ROWX), *per = PTR(double, W_PER), *hold = PTR(double, W_HOLD);
@@ -655,6 +656,9 @@ static void phase_finish(const i64 *P) {
     SD[SD_TERM_SAFE] = (double)point_safe;
     SD[SD_TERM_LOSSES] = (double)n_killed;
     SD[SD_TERM_SUCCESS] = (double)success;
+    int blind = 0;
+    for (int i = 0; i < r; i++) blind += covers[i] && pd_point[i] < KD[KD_SAFE_PD];
+    SD[SD_TERM_BLIND] = (double)blind;
     const int terminated = success || !S[S_ANY_ALIVE];
     S[S_TERMINATED] = terminated;
     S[S_TRUNCATED] = !terminated && S[S_T] >= KI[KI_MAX_CYCLES];

@@ -27,7 +27,14 @@ term            what is measured                                                
 ``safe``        1 while the release point is safe                                   ``reward_safe``
 ``losses``      UAVs destroyed                                                      ``-reward_loss``
 ``success``     1 on release (level ``recon``: on locating every covering radar)    ``reward_success``
+``blind``       covering radars that do not see the bomber at the release point     ``reward_blind`` (0: off)
+                (``P_d < safe_pd``) this step; all of them = ``safe``
 ==============  ==================================================================  ============================
+
+``blind`` is not in the thesis. ``jam`` pays any detection-range reduction of a covering radar, which is worth
+nothing at the release point until that radar no longer sees it there; ``blind`` counts the covering radars that
+jamming has made blind at the point, a staircase whose top step is ``safe``. Its weight is 0 by default, so the
+default reward is the thesis' (bit for bit: the term comes last).
 """
 
 from __future__ import annotations
@@ -43,7 +50,7 @@ if TYPE_CHECKING:
 __all__ = ["TERMS", "team_reward", "weights"]
 
 #: The reward terms a step measures, in the order of :func:`weights` and of C's ``SD_TERM_*`` scalars.
-TERMS = ("closing_km", "hold", "jam", "recon", "safe", "losses", "success")
+TERMS = ("closing_km", "hold", "jam", "recon", "safe", "losses", "success", "blind")
 
 
 def weights(cfg: EscortConfig) -> NDArray[np.float64]:
@@ -61,6 +68,7 @@ def weights(cfg: EscortConfig) -> NDArray[np.float64]:
             cfg.reward_safe,
             -cfg.reward_loss,
             cfg.reward_success,
+            cfg.reward_blind,
         ],
         dtype=np.float64,
     )

@@ -304,7 +304,7 @@ def render(result: dict[str, Any], argv: list[str], note: str = "") -> str:
         def value(summary: dict[str, Any], name: str, key: str | None = key) -> float:
             return summary["undiscounted"][name] if key is None else summary["discounted"][key][name]
 
-        for name in (*TERMS, "total"):
+        for name in (*_measured(TERMS, refs["scripted"]), "total"):
             if name == "total":
                 best = [s["best"]["return"][key or "1.0"] for s in seeds]
                 final = [s["final"]["return"][key or "1.0"] for s in seeds]
@@ -354,6 +354,16 @@ def render(result: dict[str, Any], argv: list[str], note: str = "") -> str:
     return "\n".join(lines) + "\n"
 
 
+def _measured(terms: Sequence[str], summary: dict[str, Any]) -> list[str]:
+    """The terms a page's JSON holds (a page measured before a term existed lacks it).
+
+    :param terms: :data:`envs.escort.reward.TERMS`
+    :param summary: one policy's :func:`summarise`
+    :return: the terms in ``summary``, in ``terms`` order
+    """
+    return [name for name in terms if name in summary["undiscounted"]]
+
+
 def _outcome_section(outcome: dict[str, Any], gamma: float) -> list[str]:
     """The page's section on the scripted policy's succeeding and failing episodes (:func:`by_outcome`).
 
@@ -377,7 +387,7 @@ def _outcome_section(outcome: dict[str, Any], gamma: float) -> list[str]:
         f"| term | {head} |",
         "|---|" + "---:|" * (2 * len(groups)),
     ]
-    for name in (*TERMS, "total"):
+    for name in (*_measured(TERMS, groups[0][1]), "total"):
         cells = []
         for _, v in groups:
             if name == "total":
