@@ -232,7 +232,7 @@ def test_compiled_outputs_are_fresh_arrays_and_state_is_live():
     assert not np.shares_memory(obs2["uav_0"], obs2["uav_1"])
     assert env.uav_pos is pos  # the state is updated in place
     env._m["blue_guided_fire"] += 2  # the counters are a live view of the kernel's
-    assert env.episode_metrics()["blue_guided_fire"] == 2.0 and len(dict(env._m)) == 10
+    assert env.episode_metrics()["blue_guided_fire"] == 2.0 and len(dict(env._m)) == 12
 
 
 @needs_compiler

@@ -151,3 +151,31 @@ def test_the_blind_term_is_off_by_default_and_leaves_the_thesis_reward_bit_for_b
         for i in range(1, len(TERMS) - 1):  # the seven terms of the thesis' reward, in order
             thesis += row[i] * w[i]
         assert team_reward(row, w) == thesis
+
+
+@pytest.mark.parametrize("fast", FAST)
+@pytest.mark.parametrize("level", ["jam3", "full"])
+def test_blinded_radar_metrics_by_hand(level, fast):
+    """``covering_radars``, ``blinded_radars`` and ``max_blinded`` against a count over the steps' P_d at the point;
+    a released bomber means every covering radar was blind at once."""
+    env = parallel_env(fast=fast, level=level)
+    policy = ScriptedPolicy(env)
+    released = episodes = 0
+    for seed in range(2000, 2016):  # jam3 releases only on layouts with 3 covering radars
+        if released and episodes >= 3:
+            break
+        episodes += 1
+        observations, _ = env.reset(seed=seed)
+        policy.reset()
+        counts, infos = [], {}
+        while env.agents:
+            observations, _, _, _, infos = env.step(policy(observations))
+            counts.append(sum(1 for pd, c in zip(env.pd_point, env.covers) if c and pd < env.cfg.safe_pd))
+        metrics = next(iter(infos.values()))["episode_metrics"]
+        assert metrics["covering_radars"] == sum(bool(c) for c in env.covers) >= 3
+        assert metrics["blinded_radars"] == pytest.approx(sum(counts) / len(counts), rel=1e-12)
+        assert metrics["max_blinded"] == max(counts)
+        if metrics["success"]:
+            released += 1
+            assert metrics["max_blinded"] == metrics["covering_radars"]
+    assert released >= 1

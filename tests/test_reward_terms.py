@@ -143,3 +143,23 @@ def test_a_page_measured_before_a_term_existed_renders_without_it(tmp_path):
     }  # fmt: skip
     page = reward_terms.render(result, ["--runs", "r"])
     assert "| `success` |" in page and "`blind`" not in page
+
+
+def test_the_blinding_section_from_real_scripted_jam3_episodes():
+    episodes = reward_terms.scripted_with_terms("jam3", [escort_learning.EVAL_SEED, escort_learning.EVAL_SEED + 1], {})
+    summary = reward_terms.summarise(episodes, [1.0])
+    for key in reward_terms.BLINDING:
+        assert summary["metrics"][key] == pytest.approx(np.mean([e["metrics"][key] for e in episodes]))
+    assert summary["metrics"]["max_blinded"] <= summary["metrics"]["covering_radars"]
+    quiet = {**summary, "metrics": {**summary["metrics"], "blinded_radars": 0.25, "max_blinded": 1.0}}
+    seeds = [{"best": summary, "final": quiet}, {"best": summary, "final": summary}]
+    lines = reward_terms._blinding_section(seeds, {"random": quiet, "scripted": summary})
+    m = summary["metrics"]
+    row = f"| MA2DBT, final | {m['covering_radars']:.2f} | {(0.25 + m['blinded_radars']) / 2:.2f} |"
+    assert any(line.startswith(row) for line in lines), lines
+    assert "| random | " + f"{m['covering_radars']:.2f} | 0.25 | 1.00 |" in "\n".join(lines)
+    # summaries without these metrics (older pages), or a level where nobody jams: no section
+    old = {k: v for k, v in summary.items() if k != "metrics"}
+    assert reward_terms._blinding_section([{"best": old, "final": old}], {"random": old, "scripted": old}) == []
+    calm = {**summary, "metrics": {**summary["metrics"], "max_blinded": 0.0}}
+    assert reward_terms._blinding_section(seeds, {"random": quiet, "scripted": calm}) == []

@@ -221,7 +221,11 @@ radars of the detection-range reduction toward the release point), ``jamming_coo
 (share of (radar, step) pairs jammed effectively by at least one UAV that are jammed by two
 or more), ``access_time`` (longest run of consecutive safe steps), ``completion``
 (``min(1, access_time / 10)``), ``success`` (0/1), ``uav_losses``, and ``episode_length``.
-``decision_time`` is the evaluator's to measure.
+Not in the paper, to see how far jamming gets toward a safe point: ``covering_radars`` (the
+layout's radars that see the bomber at the release point unjammed), ``blinded_radars`` (mean
+over steps of how many of them jamming keeps from seeing it there, ``P_d < safe_pd``) and
+``max_blinded`` (the most at once; the point is safe at a step exactly when all
+``covering_radars`` are blind). ``decision_time`` is the evaluator's to measure.
 
 Deliberate deviations from the paper / spec
 -------------------------------------------
@@ -626,6 +630,8 @@ class EscortEnv(ParallelEnv):
             "cooperative_jam_steps": 0,
             "uav_losses": 0,
             "success": 0,
+            "blinded_radar_steps": 0,
+            "max_blinded": 0,
         }
         if self.known_radars:
             true_cov = physics.disc_coverage_fraction(self._radar_to_point, self._bomber_range, cfg.release_area_radius_km)
@@ -820,6 +826,9 @@ class EscortEnv(ParallelEnv):
             jam = float(self.jam_effect[self.covers].sum())
         m["uav_losses"] += n_killed
         m["success"] = int(success)
+        blind = int(np.count_nonzero(self.pd_point[self.covers] < cfg.safe_pd))
+        m["blinded_radar_steps"] += blind
+        m["max_blinded"] = max(m["max_blinded"], blind)
 
         # Team reward: this step's terms (reward.TERMS order), weighed in envs/escort/reward.py, as the compiled
         # step's terms are (fast_step.c measures them too; tests/test_escort_fast.py compares them term by term).
@@ -827,7 +836,6 @@ class EscortEnv(ParallelEnv):
         closing_km, hold = self._approach_terms(nearest, self._nearest)
         self._nearest = nearest
         terms = self._reward_terms
-        blind = int(np.count_nonzero(self.pd_point[self.covers] < cfg.safe_pd))
         terms[:] = (closing_km, hold, jam, newly_ranked, self.point_safe, n_killed, success, blind)
         reward = team_reward(terms, self._reward_weights)
 
@@ -1294,6 +1302,9 @@ class EscortEnv(ParallelEnv):
             "success": float(m["success"]),
             "uav_losses": float(m["uav_losses"]),
             "episode_length": float(self.t),
+            "covering_radars": float(np.count_nonzero(self.covers)),
+            "blinded_radars": m["blinded_radar_steps"] / steps,
+            "max_blinded": float(m["max_blinded"]),
         }
 
     # ------------------------------------------------------------------------------------------

@@ -634,6 +634,10 @@ static void phase_finish(const i64 *P) {
     }
     M[M_UAV_LOSSES] += n_killed;
     M[M_SUCCESS] = success;
+    int blind = 0; /* covering radars that do not see the bomber at the release point */
+    for (int i = 0; i < r; i++) blind += covers[i] && pd_point[i] < KD[KD_SAFE_PD];
+    M[M_BLINDED_RADAR_STEPS] += blind;
+    if (blind > M[M_MAX_BLINDED]) M[M_MAX_BLINDED] = blind;
     const double dj = KD[KD_JAM_RANGE];
     for (int j = 0; j < n; j++) {
         double near = dt[2 + j];
@@ -656,8 +660,6 @@ static void phase_finish(const i64 *P) {
     SD[SD_TERM_SAFE] = (double)point_safe;
     SD[SD_TERM_LOSSES] = (double)n_killed;
     SD[SD_TERM_SUCCESS] = (double)success;
-    int blind = 0;
-    for (int i = 0; i < r; i++) blind += covers[i] && pd_point[i] < KD[KD_SAFE_PD];
     SD[SD_TERM_BLIND] = (double)blind;
     const int terminated = success || !S[S_ANY_ALIVE];
     S[S_TERMINATED] = terminated;

@@ -88,7 +88,7 @@ SD_TERMS = slice(1, 1 + len(reward.TERMS))
 #: the env's counters (``env._m``) kept by C, in ``_M`` order, then the float one in ``SD``
 _M = (
     "recon_results results_used fixes fixes_cooperative blue_guided_fire jammed_radar_steps cooperative_jam_steps "
-    "uav_losses success"
+    "uav_losses success blinded_radar_steps max_blinded"
 ).split()
 #: env attribute -> dtype: the state arrays C updates in place (bound to FastStep's buffers at reset)
 _STATE = {

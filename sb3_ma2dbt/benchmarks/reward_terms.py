@@ -123,14 +123,17 @@ def summarise(episodes: list[dict[str, Any]], gammas: Sequence[float]) -> dict[s
 
     :param episodes: from :func:`play_with_terms` or :func:`scripted_with_terms`
     :param gammas: discount factors
-    :return: ``success``, ``episode_length``, ``undiscounted`` (term → mean), ``discounted`` (str(gamma) → term →
-        mean) and ``return`` (str(gamma) → mean discounted return; ``"1.0"`` is the plain return)
+    :return: ``metrics`` (every episode metric → mean), ``success``, ``episode_length``, ``undiscounted`` (term →
+        mean), ``discounted`` (str(gamma) → term → mean) and ``return`` (str(gamma) → mean discounted return; ``"1.0"``
+        is the plain return)
     """
     from envs.escort.reward import TERMS
 
     disc = np.stack([discounted_sums(e["terms"], gammas) for e in episodes])  # (episodes, g, terms)
     und = np.stack([e["terms"].sum(axis=0) for e in episodes])
+    shared = set.intersection(*(set(e["metrics"]) for e in episodes))
     return {
+        "metrics": {k: float(np.mean([e["metrics"][k] for e in episodes])) for k in sorted(shared)},
         "success": float(np.mean([e["metrics"]["success"] for e in episodes])),
         "episode_length": float(np.mean([len(e["rewards"]) for e in episodes])),
         "undiscounted": {name: float(v) for name, v in zip(TERMS, und.mean(axis=0))},
@@ -351,7 +354,49 @@ def render(result: dict[str, Any], argv: list[str], note: str = "") -> str:
     ]
     if result.get("scripted_by_outcome"):
         lines += _outcome_section(result["scripted_by_outcome"], gamma)
+    lines += _blinding_section(seeds, refs)
     return "\n".join(lines) + "\n"
+
+
+#: The episode metrics of :func:`_blinding_section` (``EscortEnv.episode_metrics``), with their column names.
+BLINDING = {
+    "covering_radars": "covering radars",
+    "blinded_radars": "blinded radars per step",
+    "max_blinded": "most blinded at once",
+    "jamming_efficiency": "jamming efficiency",
+    "completion": "completion",
+}
+
+
+def _blinding_section(seeds: list[dict[str, Any]], refs: dict[str, Any]) -> list[str]:
+    """How far each policy's jamming gets toward a safe release point: of the radars that cover it, how many it keeps
+    from seeing the bomber there, on average and at most at once (the point is safe when all are).
+
+    :param seeds: the per-seed results (``best`` and ``final`` summaries)
+    :param refs: the ``random`` and ``scripted`` summaries
+    :return: Markdown lines (none when the summaries predate these metrics, or on a level without jamming)
+    """
+    policies = [s[k] for s in seeds for k in ("best", "final")] + [refs["random"], refs["scripted"]]
+    if not all(set(BLINDING) <= set(p.get("metrics", {})) for p in policies):
+        return []
+    if refs["scripted"]["metrics"]["max_blinded"] == 0:
+        return []  # recon: nobody jams
+    lines = [
+        "## How far jamming gets toward a safe point",
+        "",
+        "Per episode: the radars that see the bomber at the release point unjammed (*covering*), how many of them "
+        "jamming keeps from seeing it there (P_d < 0.5), on average over the steps and at most at once; the point is "
+        "safe exactly when all covering radars are blind. Learned rows: mean over training seeds.",
+        "",
+        "| policy | " + " | ".join(BLINDING.values()) + " |",
+        "|---|" + "---:|" * len(BLINDING),
+    ]
+    for label, group in (("best on validation", [s["best"] for s in seeds]), ("final", [s["final"] for s in seeds])):
+        cells = [np.mean([p["metrics"][k] for p in group]) for k in BLINDING]
+        lines.append(f"| MA2DBT, {label} | " + " | ".join(f"{c:.2f}" for c in cells) + " |")
+    for name in ("random", "scripted"):
+        lines.append(f"| {name} | " + " | ".join(f"{refs[name]['metrics'][k]:.2f}" for k in BLINDING) + " |")
+    return [*lines, ""]
 
 
 def _measured(terms: Sequence[str], summary: dict[str, Any]) -> list[str]:
