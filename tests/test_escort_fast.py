@@ -282,8 +282,10 @@ def test_both_steps_give_the_same_reward(level, variant):
     reward terms") and ``envs/escort/reward.py`` weighs them: equal terms (``_compare`` checks each step) and equal
     rewards with every weight odd, on every level and variant, from random seeds, with UAV losses."""
     seen = {"losses": 0, "jamming": 0, "captures": 0}
-    for seed in np.random.default_rng([12, len(level), len(variant)]).integers(0, 2**31, size=2):
-        out = _compare(400, int(seed), lean=0.8, level=level, variant=variant, max_cycles=200, uav_rcs_m2=5.0, **ODD_WEIGHTS)
+    for i, seed in enumerate(np.random.default_rng([12, len(level), len(variant)]).integers(0, 2**31, size=2)):
+        potential = i == 1  # the closing term both ways
+        out = _compare(400, int(seed), lean=0.8, level=level, variant=variant, max_cycles=200, uav_rcs_m2=5.0,
+                       closing_potential=potential, **ODD_WEIGHTS)  # fmt: skip
         seen = {k: seen[k] + out[k] for k in seen}
     assert seen["losses"] > 0
     assert (seen["jamming"] > 0) == (level != "recon")

@@ -36,9 +36,11 @@ def _hand_reward(env, before: dict, success: bool) -> tuple[float, dict]:
     for j in range(env.n_agents):
         if not alive[j]:
             continue
-        if near[j] > dj:
+        if cfg.closing_potential:  # the decrease of max(d, d_j), negative for a retreat
+            terms["closing_km"] += max(before["near"][j], dj) - max(near[j], dj)
+        elif near[j] > dj:
             terms["closing_km"] += max(before["near"][j] - near[j], 0.0)
-        else:
+        if near[j] <= dj:
             terms["hold"] += min(near[j] / (0.6 * dj), 1.0)
     terms["jam"] = float(sum(e for e, c in zip(env.jam_effect, env.covers) if c)) if env._any_jamming else 0.0
     terms["recon"] = int(np.count_nonzero(env.ranked)) - before["ranked"]
@@ -97,10 +99,10 @@ def _run(env, act, seed: int, steps: int, one_episode: bool = False) -> dict[str
 
 
 @pytest.mark.parametrize("fast", FAST)
-@pytest.mark.parametrize("level", ["full", "jam3", "recon"])
-def test_random_steps_reward_every_term_as_written(level, fast):
+@pytest.mark.parametrize("level,potential", [("full", False), ("jam3", False), ("recon", False), ("jam3", True)])
+def test_random_steps_reward_every_term_as_written(level, potential, fast):
     """Random flights that lose UAVs (a large radar cross-section), jam and scout: every step's reward by hand."""
-    env = parallel_env(fast=fast, level=level, max_cycles=150, uav_rcs_m2=5.0, **ODD_WEIGHTS)
+    env = parallel_env(fast=fast, level=level, max_cycles=150, uav_rcs_m2=5.0, closing_potential=potential, **ODD_WEIGHTS)
     rng = np.random.default_rng([7, len(level)])
     seen = dict.fromkeys(TERMS, 0.0)
     for seed in (3, 4):
@@ -179,3 +181,25 @@ def test_blinded_radar_metrics_by_hand(level, fast):
             released += 1
             assert metrics["max_blinded"] == metrics["covering_radars"]
     assert released >= 1
+
+
+@pytest.mark.parametrize("fast", FAST)
+def test_flying_to_and_fro_farms_the_closing_reward_unless_it_is_a_potential(fast):
+    """A swarm that flies 40 steps toward the radars and 40 back, again and again, beyond d_j: the thesis' closing
+    term pays every approach; as a potential (``closing_potential``) the sum is the net approach, 0 after each loop."""
+    totals = {}
+    for potential in (False, True):
+        env = parallel_env(fast=fast, level="jam3", jam_range_km=20.0, closing_potential=potential)
+        env.reset(seed=5)
+        start = env.uav_pos.copy()
+        closing = []
+        for _loop in range(3):
+            for direction in (3, 2):  # north (toward the radars), then south, at the low speed
+                for _ in range(40):
+                    env.step({a: np.array([direction, 0, 2, 0, 0]) for a in env.agents})
+                    closing.append(env.reward_terms()[TERMS.index("closing_km")])
+        assert np.allclose(env.uav_pos, start, atol=1e-9)  # back where they started
+        totals[potential] = float(np.sum(closing))
+    # thesis form: 3 loops x 6 UAVs x at most 40 steps x 0.1 km of approach; potential: the net, zero
+    assert 0.5 * 3 * 6 * 40 * 0.1 < totals[False] <= 3 * 6 * 40 * 0.1 + 1e-9
+    assert totals[True] == pytest.approx(0.0, abs=1e-9)

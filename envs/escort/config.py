@@ -95,6 +95,9 @@ class EscortConfig:
     reward_loss: float = 2.0  # subtracted per UAV destroyed
     reward_success: float = 10.0  # on release (level "recon": on locating every covering radar)
     reward_blind: float = 0.0  # per step, times the covering radars that do not see the bomber at the point (off)
+    # closing_km as the change of max(d, d_j): retreating beyond d_j pays the approach back (potential-based shaping,
+    # no gain from flying to and fro); False: the km closed, retreats not counted (the thesis' "reward closing")
+    closing_potential: bool = False
 
     @property
     def wavelength_m(self) -> float:
@@ -127,6 +130,8 @@ class EscortConfig:
         for name in positive:
             if not getattr(self, name) > 0:
                 raise ValueError(f"EscortConfig.{name} must be > 0, got {getattr(self, name)!r}")
+        if not isinstance(self.closing_potential, bool):
+            raise ValueError(f"EscortConfig.closing_potential must be True or False, got {self.closing_potential!r}")
         if self.n_radars < 1 or self.n_fire_units < 0:
             raise ValueError(f"need n_radars >= 1 and n_fire_units >= 0, got {self.n_radars}, {self.n_fire_units}")
         if not 0 <= self.min_covering_radars <= self.max_covering_radars <= self.n_radars:

@@ -195,7 +195,10 @@ One team reward, the same for every agent (thesis 3.2.3), per step:
 * approach (thesis eq. 3-13, reconstructed): per live UAV, with ``d`` its distance to the
   nearest radar and ``d_j = jam_range_km = 75``: ``reward_closing = 0.01`` per km closed while
   ``d > d_j``; ``reward_hold = 0.001`` per step in the holding band ``0.6 d_j <= d <= d_j``; below it
-  ``reward_hold * d / (0.6 d_j)`` (no reward for diving under the radars);
+  ``reward_hold * d / (0.6 d_j)`` (no reward for diving under the radars). Retreats cost nothing, so a UAV
+  flying to and fro beyond ``d_j`` collects closing reward without getting anywhere;
+  ``closing_potential=True`` pays instead the decrease of ``max(d, d_j)`` (negative for a retreat:
+  potential-based shaping, which no loop can farm);
 * reconnaissance: ``reward_recon = +1`` per radar newly located and band-known;
 * jamming: ``reward_jam = 0.01`` times the summed detection-range reduction of the radars that
   cover the release point, plus ``reward_safe = 0.05`` per step while the point is safe;
@@ -1109,11 +1112,15 @@ class EscortEnv(ParallelEnv):
 
         :param nearest: each UAV's distance to its nearest radar after the step (km)
         :param previous: the same before the step
-        :return: km closed by the live UAVs beyond ``d_j``, and the holding-band credit of those within it
+        :return: km closed by the live UAVs beyond ``d_j`` (``closing_potential``: the decrease of ``max(d, d_j)``, negative
+            for a retreat), and the holding-band credit of those within it
         """
         dj = self.cfg.jam_range_km
         far = nearest > dj
-        closing = np.where(far, np.maximum(previous - nearest, 0.0), 0.0)
+        if self.cfg.closing_potential:  # the change of the potential max(d, d_j): a retreat pays back its approach
+            closing = np.maximum(previous, dj) - np.maximum(nearest, dj)
+        else:
+            closing = np.where(far, np.maximum(previous - nearest, 0.0), 0.0)
         hold = np.where(far, 0.0, np.minimum(nearest * (1.0 / (0.6 * dj)), 1.0))
         if not self._all_alive:
             closing = closing * self.alive

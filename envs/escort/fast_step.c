@@ -645,7 +645,10 @@ static void phase_finish(const i64 *P) {
             if (dt[i * m + 2 + j] < near) near = dt[i * m + 2 + j];
         const double gain = nearest[j] - near, h = near * KD[KD_INV_HOLD];
         const int far = near > dj;
-        per[j] = far ? (gain >= 0.0 ? gain : 0.0) : 0.0;
+        if (KI[KI_CLOSING_POTENTIAL]) /* the decrease of max(d, d_j): a retreat pays back its approach */
+            per[j] = (nearest[j] > dj ? nearest[j] : dj) - (near > dj ? near : dj);
+        else
+            per[j] = far ? (gain >= 0.0 ? gain : 0.0) : 0.0;
         hold[j] = far ? 0.0 : (h <= 1.0 ? h : 1.0);
         if (!all_alive) {
             per[j] = per[j] * (double)alive[j];

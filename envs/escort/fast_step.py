@@ -74,7 +74,7 @@ _KD = (
 ).split()
 _KI = (
     "N R F K NSLOTS OBS_DIM TAIL NACT MASK_W HAS_RECON HAS_JAM PAPER COL_SCAN COL_JAM OFF_JAM SMOOTH CONFIRM "
-    "BAND_CAPS MAX_CYCLES LEVEL_RECON TABLE_LEN STATE_DIM"
+    "BAND_CAPS MAX_CYCLES LEVEL_RECON TABLE_LEN STATE_DIM CLOSING_POTENTIAL"
 ).split()
 _S = (
     "T POINT_SAFE SAFE_STREAK MAX_STREAK PHASE ALL_ALIVE ANY_ALIVE ANY_JAM RELOADING AT_EDGE NRANK SUCCESS "
@@ -273,6 +273,7 @@ class FastStep:
         ki.update(N=n, R=r, F=f, K=k, NSLOTS=env.n_slots, OBS_DIM=env.obs_dim, TAIL=env._tail, NACT=env.nvec.size)
         ki.update(MASK_W=int(env._offsets[-1]), HAS_RECON=int(env.has_recon), HAS_JAM=int(env.has_jam))
         ki.update(PAPER=int(env.variant == "paper"), COL_SCAN=env._col_scan, COL_JAM=env._col_jam)
+        ki.update(CLOSING_POTENTIAL=int(cfg.closing_potential))
         ki.update(OFF_JAM=int(env._offsets[env._col_jam]) if env.has_jam else 0, SMOOTH=int(cfg.smooth_gain))
         ki.update(CONFIRM=cfg.track_confirm_looks, BAND_CAPS=cfg.captures_for_band, MAX_CYCLES=env.max_cycles)
         ki.update(LEVEL_RECON=int(env.level == "recon"), TABLE_LEN=env._table_db.size, STATE_DIM=env.state_dim)
