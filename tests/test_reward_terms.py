@@ -143,6 +143,7 @@ def test_a_page_measured_before_a_term_existed_renders_without_it(tmp_path):
     }  # fmt: skip
     page = reward_terms.render(result, ["--runs", "r"])
     assert "| `success` |" in page and "`blind`" not in page
+    assert "| 0 | 64 | 0.50 → 0.50 | 10 → 10 | 1.000 → 1.000 | 2.00 → 2.00 | – (equal success) |" in page
 
 
 def test_the_blinding_section_from_real_scripted_jam3_episodes():

@@ -240,6 +240,18 @@ def _same_order(seed: dict[str, Any], key: str) -> bool:
     return bool(np.sign(f["return"][key] - b["return"][key]) == np.sign(f["success"] - b["success"]))
 
 
+def _order_cell(seed: dict[str, Any], same: bool) -> str:
+    """The per-seed table's last cell: whether the return orders best and final as success does (– on a tie in success).
+
+    :param seed: the seed's ``best`` and ``final`` summaries
+    :param same: :func:`_same_order`
+    :return: the cell
+    """
+    if seed["final"]["success"] == seed["best"]["success"]:
+        return "– (equal success)"
+    return "yes" if same else "**no**"
+
+
 def _interval_text(mean: float, low: float, high: float, digits: int = 3) -> str:
     if np.isnan(low):
         return f"{mean:+.{digits}f}"
@@ -290,7 +302,7 @@ def render(result: dict[str, Any], argv: list[str], note: str = "") -> str:
         lines.append(
             f"| {s['seed']} | {s['best_team_steps']:,} | {b['success']:.2f} → {f['success']:.2f} | "
             f"{b['episode_length']:.0f} → {f['episode_length']:.0f} | {b['return'][g]:.3f} → {f['return'][g]:.3f} | "
-            f"{b['return']['1.0']:.2f} → {f['return']['1.0']:.2f} | {'yes' if same else '**no**'} |"
+            f"{b['return']['1.0']:.2f} → {f['return']['1.0']:.2f} | {_order_cell(s, same)} |"
         )
     refs = result["references"]
     for title, key in (("discounted (γ = " + str(gamma) + ")", g), ("undiscounted", None)):
