@@ -18,7 +18,9 @@ team collects on the way. This script measures that on the runs of
   best-versus-final order the discounted return gets right);
 - it splits the scripted policy's episodes into those that succeeded and those that failed, per term, discounted and
   not: what the reward pays for succeeding, where a success ends the episode and a failure keeps collecting the
-  per-step shaping to ``max_cycles``.
+  per-step shaping to ``max_cycles``;
+- on a jamming level, it reports per policy how far its jamming gets toward a safe release point (the episode
+  metrics ``covering_radars``, ``blinded_radars``, ``max_blinded``).
 
 Nothing is trained. Command (the page of the 12-seed recon runs)::
 
@@ -455,12 +457,10 @@ def _outcome_section(outcome: dict[str, Any], gamma: float) -> list[str]:
         lines.append(f"| {label} | " + " | ".join(f"{c:.3f}" for c in cells) + " |")
     if len(groups) == 2:
         won, lost = outcome["success"]["return"], outcome["failure"]["return"]
+        ratio = f" ({won[g] / lost[g]:.2f}x)" if lost[g] > 0 else ""
         lines += [
             "",
-            f"A succeeding episode is worth {won[g] - lost[g]:+.3f} against a failing one at γ = {gamma} "
-            f"({won[g] / lost[g]:.2f}x) and {won['1.0'] - lost['1.0']:+.3f} undiscounted."
-            if lost[g] > 0
-            else f"A succeeding episode is worth {won[g] - lost[g]:+.3f} against a failing one at γ = {gamma} "
+            f"A succeeding episode is worth {won[g] - lost[g]:+.3f} against a failing one at γ = {gamma}{ratio} "
             f"and {won['1.0'] - lost['1.0']:+.3f} undiscounted.",
         ]
     return [*lines, ""]
