@@ -8,6 +8,7 @@ DAgger's labels by asking a fresh teacher about the recorded states, episode by 
 import gymnasium as gym
 import numpy as np
 import pytest
+import torch as th
 
 import envs  # noqa: F401  (registers the ids)
 from envs.escort import EscortVecEnv
@@ -65,38 +66,39 @@ def _accuracy(model, demos) -> float:
     return float(np.mean(predicted == demos.actions))
 
 
-def test_cloning_makes_the_policy_pick_the_teachers_options(demos):
+@pytest.fixture(scope="module")
+def clone(demos):
+    """One policy cloned on the demonstrations, with what the fresh policy did before the cloning."""
     venv = EscortVecEnv(2, seed=0, **KWARGS)
     model = MA2DBT("MlpPolicy", venv, seed=0, policy_kwargs={"value_norm": True, "d_model": 32})
-    before = _accuracy(model, demos)
+    accuracy = _accuracy(model, demos)
+    _, _, log_prob = model.policy.sample(th.as_tensor(demos.observations), action_masks=th.as_tensor(demos.action_masks))
     history = behaviour_clone(model, demos, epochs=60, batch_size=64, learning_rate=3e-3)
-    after = _accuracy(model, demos)
+    yield {"model": model, "history": history, "accuracy_before": accuracy, "log_prob_before": log_prob}
+    venv.close()
+
+
+def test_cloning_makes_the_policy_pick_the_teachers_options(demos, clone):
+    history, before = clone["history"], clone["accuracy_before"]
+    after = _accuracy(clone["model"], demos)
     assert history[-1]["nll"] < 0.5 * history[0]["nll"]
     assert history[-1]["value_loss"] < history[0]["value_loss"]
     assert after > 0.9 and after > before + 0.3, (before, after)
-    venv.close()
 
 
-def test_a_clones_rollout_log_probs_are_its_training_log_probs(demos):
+def test_a_clones_rollout_log_probs_are_its_training_log_probs(demos, clone):
     """A clone is nearly deterministic (large logits): the compiled decision's log π of what it samples still equals
     the teacher-forced pass's, so PPO's first ratios after a warm start are 1 (the fine-tune's step size alone moves
     the policy; docs/results/escort_warm_start_probes_jam3.md)."""
-    import torch as th
-
-    venv = EscortVecEnv(2, seed=0, **KWARGS)
-    model = MA2DBT("MlpPolicy", venv, seed=0, policy_kwargs={"value_norm": True, "d_model": 32})
-    policy = model.policy
+    policy = clone["model"].policy
     obs = th.as_tensor(demos.observations)
     masks = th.as_tensor(demos.action_masks)
-    _, _, log_prob_before = policy.sample(obs, action_masks=masks)
-    behaviour_clone(model, demos, epochs=60, batch_size=64, learning_rate=3e-3)
     actions, _, log_prob = policy.sample(obs, action_masks=masks)  # the rollout's decision (compiled where it runs)
     _, log_prob_tf, _ = policy.evaluate_actions(obs, actions, masks)
     # the clone is far more certain than the fresh policy (joint log π of its own samples) ...
-    assert float(log_prob.sum(-1).mean()) > 0.3 * float(log_prob_before.sum(-1).mean())
+    assert float(log_prob.sum(-1).mean()) > 0.3 * float(clone["log_prob_before"].sum(-1).mean())
     # ... and its rollout and training passes agree on every token
     th.testing.assert_close(log_prob_tf, log_prob, atol=1e-4, rtol=0)
-    venv.close()
 
 
 def test_an_action_outside_the_masks_is_refused(demos):
