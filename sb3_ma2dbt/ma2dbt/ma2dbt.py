@@ -62,6 +62,43 @@ def approx_kl(log_ratio: th.Tensor) -> tuple[float, float]:
     return float(per_token), float(per_step)
 
 
+#: ``clip_over`` values: what one ratio of the clipped surrogate covers.
+CLIP_OVER = ("token", "agent", "team")
+
+
+def clipped_surrogate(
+    log_ratio: th.Tensor, advantages: th.Tensor, clip_range: float, groups: th.Tensor | None, n_groups: int
+) -> tuple[th.Tensor, th.Tensor]:
+    """PPO's clipped surrogate loss with one ratio per token (eq. 14) or per group of tokens.
+
+    Without groups, every token t of a team-step has its own ratio r_t = π(a_t | s, a_<t) / π_old(a_t | s, a_<t)
+    and the loss is −mean over the B·L tokens of min(r_t Â_t, clip(r_t, 1 − ε, 1 + ε) Â_t) (eq. 14). With
+    groups (``clip_over="agent"``: the tokens of one agent, its composite action; ``"team"``: all L tokens, the
+    joint action), a group g's ratio is the product of its tokens' ratios, r_g = exp(Σ_{t∈g} log r_t) (the
+    decoder draws each token given the earlier ones, so the product is the ratio of the group's joint
+    probability), its advantage the mean of its tokens' Â_t, and the loss −mean over the B·G groups of
+    min(r_g Â_g, clip(r_g) Â_g): the clipping then bounds how far the group's whole choice moves, where per-token
+    clipping bounds each factor only.
+
+    :param log_ratio: ``log π − log π_old`` of the taken tokens, ``(B, L)``
+    :param advantages: the tokens' advantages Â_t, ``(B, L)``
+    :param clip_range: ε
+    :param groups: ``(L,)`` group index of every token in ``[0, n_groups)``, or None (one ratio per token)
+    :param n_groups: G (ignored without groups)
+    :return: the loss (a scalar) and the ratios it clipped, ``(B, L)`` or ``(B, G)``
+    """
+    if groups is not None:
+        batch = log_ratio.shape[0]
+        counts = th.zeros(n_groups, dtype=advantages.dtype, device=advantages.device).index_add_(
+            0, groups, th.ones_like(groups, dtype=advantages.dtype)
+        )
+        log_ratio = log_ratio.new_zeros(batch, n_groups).index_add(1, groups, log_ratio)  # (B, G): Σ_{t∈g} log r_t
+        advantages = advantages.new_zeros(batch, n_groups).index_add(1, groups, advantages) / counts  # (B, G)
+    ratio = th.exp(log_ratio)
+    surrogate = th.min(advantages * ratio, advantages * th.clamp(ratio, 1 - clip_range, 1 + clip_range))
+    return -surrogate.mean(), ratio
+
+
 class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
     """Multi-Agent Multi-Action DeLighT Baseline Transformer (MA2DBT).
 
@@ -103,6 +140,12 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         default) or ``"joint"`` (the KL of the team's whole composite action, i.e. the per-token log-ratios summed
         over the L tokens of a team-step before the estimator: per-token clipping (eq. 14) bounds each token's
         ratio, not their product)
+    :param clip_over: what one ratio of the clipped surrogate covers (:func:`clipped_surrogate`): ``"token"``
+        (eq. 14, the paper's and the default: every token its own ratio), ``"agent"`` (the product of an agent's
+        tokens' ratios, its composite action, as MAT clips one ratio per agent) or ``"team"`` (the team's joint
+        action); a group's advantage is the mean of its tokens'. Beyond the paper, and only with
+        ``baseline="gae"``, whose advantage is the same on all of an agent's tokens (a critic baseline's
+        per-token advantages would be averaged away)
     :param baseline: the per-token advantage X̂ (section III.C): ``"gae"`` (V only, the default),
         ``"q_minus_v"`` (eq. 18), ``"counterfactual"`` (eq. 19, the paper's form), ``"counterfactual_prefix"``
         (eq. 19 with Q conditioned on the earlier tokens: unbiased for an autoregressive policy) or
@@ -175,6 +218,7 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         max_grad_norm: float = 10.0,
         target_kl: float | None = None,
         kl_over: str = "token",
+        clip_over: str = "token",
         baseline: str = "gae",
         critic_learning_rate: float = 1e-4,
         critic_lambda: float = 0.8,
@@ -265,6 +309,14 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         self.huber_delta = huber_delta
         if kl_over not in ("token", "joint"):
             raise ValueError(f"kl_over must be 'token' or 'joint', got {kl_over!r}")
+        if clip_over not in CLIP_OVER:
+            raise ValueError(f"clip_over must be one of {list(CLIP_OVER)}, got {clip_over!r}")
+        if clip_over != "token" and baseline != "gae":
+            raise ValueError(
+                f"clip_over={clip_over!r} averages the advantages of a group's tokens, which would average away the "
+                f"per-token advantages of baseline={baseline!r}; use clip_over='token' with a critic baseline."
+            )
+        self.clip_over = clip_over
         self.target_kl = target_kl
         self.kl_over = kl_over
         self.baseline = baseline
@@ -607,6 +659,12 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         actor_on = self.critic is None or self.num_timesteps > self.critic_warmup
         critic_epochs = 0 if self.critic is None else (self.n_epochs if self.critic_epochs is None else self.critic_epochs)
         n_epochs_done = 0
+        tok_agent = self.policy.tok_agent
+        groups: tuple[th.Tensor | None, int] = {
+            "token": (None, 0),
+            "agent": (tok_agent, self.policy.n_agents),
+            "team": (th.zeros_like(tok_agent), 1),
+        }[self.clip_over]
         for epoch in range(self.n_epochs):
             approx_kl_divs, joint_kl_divs = [], []
             for data in self.rollout_buffer.get(self.batch_size):
@@ -617,11 +675,8 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
                 elif advantage_scale == "returns":
                     advantages = advantages / return_std
 
-                # eq. 14: one ratio per token, the surrogate averaged over T·n·d tokens
-                ratio = th.exp(log_prob - data.old_log_prob)
-                policy_loss_1 = advantages * ratio
-                policy_loss_2 = advantages * th.clamp(ratio, 1 - clip_range, 1 + clip_range)
-                policy_loss = -th.min(policy_loss_1, policy_loss_2).mean()
+                # eq. 14: one ratio per token, the surrogate averaged over T·n·d tokens (or per group: clip_over)
+                policy_loss, ratio = clipped_surrogate(log_prob - data.old_log_prob, advantages, clip_range, *groups)
 
                 # With value normalisation the head predicts standardised values: targets and old values follow.
                 returns = data.returns if value_norm is None else value_norm.normalize(data.returns)
