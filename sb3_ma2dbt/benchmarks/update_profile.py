@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shlex
 import statistics
 import sys
 import time
@@ -175,9 +176,9 @@ def measure(model: Any, repeats: int, passes: int) -> dict[str, Any]:
     rows = aggregate(events, passes)
 
     fp32, bf16 = [], []
-    for _ in range(repeats):  # taking turns, so a change of load hits both
-        fp32.append(_median_ms(forward_backward, 1))
-        bf16.append(_median_ms(forward_backward_bf16, 1))
+    for _ in range(repeats):  # taking turns (a warm-up and 3 timed calls each), so a change of load hits both
+        fp32.append(_median_ms(forward_backward, 3))
+        bf16.append(_median_ms(forward_backward_bf16, 3))
     with th.no_grad():
         lp32 = policy.evaluate_actions(data.observations, data.actions, data.action_masks)[1]
         with th.autocast("cpu", dtype=th.bfloat16):
@@ -215,8 +216,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--passes", type=int, default=5, help="profiled forward + backward passes")
     parser.add_argument("--top", type=int, default=20, help="operator rows shown per thread count")
     parser.add_argument("--out", default="docs/results/update_profile.md")
+    parser.add_argument("--note", default="", help="a paragraph for the page (e.g. what else the machine ran)")
     args = parser.parse_args(argv)
-    command = "python -m sb3_ma2dbt.benchmarks.update_profile " + " ".join(argv if argv is not None else sys.argv[1:])
+    command = "python -m sb3_ma2dbt.benchmarks.update_profile " + shlex.join(argv if argv is not None else sys.argv[1:])
     load = os.getloadavg()
     start = time.perf_counter()
     model = _model(args.block, args.n_steps)
@@ -262,7 +264,7 @@ def main(argv: list[str] | None = None) -> None:
 Produced by `{command}` ({elapsed:.0f} s).
 
 Load average before the run: {load[0]:.2f}, {load[1]:.2f}, {load[2]:.2f} on {os.cpu_count()} CPUs. CPU bf16 units
-reported by Linux: {_cpu_bf16_units()}.
+reported by Linux: {_cpu_bf16_units()}.{chr(10) * 2 + args.note if args.note else ""}
 
 MA2DBT's escort policy at its defaults (`block={args.block!r}`, 6 UAVs), one rollout of {args.n_steps} team-steps
 collected, and one minibatch of {args.n_steps} team-steps ({tokens:,} decision tokens) of it. The PPO update of
@@ -274,10 +276,10 @@ median milliseconds over {args.repeats} calls. The share of matrix products is t
 
 ## bf16 autocast
 
-Forward + backward under `torch.autocast("cpu", dtype=torch.bfloat16)` against float32, median of {args.repeats}
-calls each, taking turns; the last column is the largest difference of a token's log-probability between the two
-forward passes, which shows that autocast changes the maths (rounding), so it could be an option but never the
-default. Above 1x: bf16 faster.
+Forward + backward under `torch.autocast("cpu", dtype=torch.bfloat16)` against float32, taking {args.repeats}
+turns of a warm-up and 3 timed calls each, the median of the turns' medians; the last column is the largest
+difference of a token's log-probability between the two forward passes, which shows that autocast changes the
+maths (rounding), so it could be an option but never the default. Above 1x: bf16 faster.
 
 {precision_table}
 
@@ -288,7 +290,7 @@ rows. `aten::cat` and `aten::copy_` are split by the operator that called them: 
 feature shuffle, under `SplitBackward0` / `SplitWithSizesBackward0` the backward of a `split` / `chunk`, under
 `AddmmBackward0` etc. the copies of a product's backward.
 
-{chr(10).join(sections)}
+{(chr(10) * 2).join(sections)}
 
 ## Machine
 
