@@ -93,6 +93,14 @@ def test_compare_gives_curve_means_steadiness_and_welchs_interval(tmp_path, caps
     half = stats.t.ppf(0.975, df) * math.sqrt(va + vb)
     diff = np.mean(a) - np.mean(b)
     assert f"A - B: {diff:+.3f}, Welch 95% interval [{diff - half:.3f}, {diff + half:.3f}]" in out
+    # The final policies: each seed's last point, a = [0.7, 0.2, 0.5], b = [0.3, 0.4].
+    assert "final success 0.467 (per seed 0: 0.700, 1: 0.200, 2: 0.500)" in out
+    fa, fb = [0.7, 0.2, 0.5], [0.3, 0.4]
+    va, vb = np.var(fa, ddof=1) / 3, np.var(fb, ddof=1) / 2
+    df = (va + vb) ** 2 / (va**2 / 2 + vb**2 / 1)
+    half = stats.t.ppf(0.975, df) * math.sqrt(va + vb)
+    diff = np.mean(fa) - np.mean(fb)
+    assert f"final A - B: {diff:+.3f}, Welch 95% interval [{diff - half:.3f}, {diff + half:.3f}]" in out
 
 
 def test_a_curriculum_page_says_its_stages(tmp_path):

@@ -14,7 +14,8 @@ beside them. Nothing is trained; the table is as good as the pages it reads, and
 
 ``--compare A.json B.json`` prints instead, for two pages, each seed's mean goal metric over its evaluation points
 after the first (the area under its held-out curve, divided by the points) and its steadiness (the mean absolute
-change between consecutive points), and the difference of the two pages' mean areas with Welch's 95% interval.
+change between consecutive points), and the difference of the two pages' mean areas with Welch's 95% interval;
+then the same difference for the final policies (each seed's last evaluation point).
 """
 
 from __future__ import annotations
@@ -173,6 +174,18 @@ def curve_stats(path: pathlib.Path, level: str) -> dict[int, tuple[float, float]
     return dict(sorted(stats.items()))
 
 
+def final_values(path: pathlib.Path, level: str) -> dict[int, float]:
+    """Per seed: the held-out goal metric of the final policy (the curve's last evaluation point).
+
+    :param path: a page's JSON
+    :param level: the level
+    :return: seed → final value
+    """
+    key = GOALS[level][0]
+    runs = json.loads(path.read_text()).get("runs", [])
+    return dict(sorted((run["seed"], float(run["curve"][-1]["sampled"][key])) for run in runs if run.get("level") == level))
+
+
 def compare(first: pathlib.Path, second: pathlib.Path, level: str) -> str:
     """Two pages' curves side by side: per-seed curve means and steadiness, and the difference of the mean curve
     means with Welch's 95% interval.
@@ -185,21 +198,24 @@ def compare(first: pathlib.Path, second: pathlib.Path, level: str) -> str:
     from scipy import stats
 
     key = GOALS[level][0]
-    lines, areas = [], []
+    lines, areas, finals = [], [], []
     for path in (first, second):
         per_seed = curve_stats(path, level)
         area = np.array([a for a, _ in per_seed.values()])
         areas.append(area)
+        final = final_values(path, level)
+        finals.append(np.array(list(final.values())))
         seeds = ", ".join(f"{seed}: {a:.3f}" for seed, (a, _) in per_seed.items())
         steady = np.mean([d for _, d in per_seed.values()])
         lines.append(
             f"{path.name}: {len(area)} seeds, mean {METRICS[key]} over the curve {area.mean():.3f} (per seed {seeds}); "
-            f"mean |change| between points {steady:.3f}"
+            f"mean |change| between points {steady:.3f}; final {METRICS[key]} {finals[-1].mean():.3f} "
+            f"(per seed {', '.join(f'{seed}: {v:.3f}' for seed, v in final.items())})"
         )
     if min(len(a) for a in areas) >= 2:
-        test = stats.ttest_ind(areas[0], areas[1], equal_var=False)
-        ci = test.confidence_interval(0.95)
-        lines.append(f"A - B: {areas[0].mean() - areas[1].mean():+.3f}, Welch 95% interval [{ci.low:.3f}, {ci.high:.3f}]")
+        for what, (x, y) in (("A - B", areas), ("final A - B", finals)):
+            ci = stats.ttest_ind(x, y, equal_var=False).confidence_interval(0.95)
+            lines.append(f"{what}: {x.mean() - y.mean():+.3f}, Welch 95% interval [{ci.low:.3f}, {ci.high:.3f}]")
     return "\n".join(lines)
 
 
