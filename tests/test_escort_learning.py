@@ -35,6 +35,23 @@ def test_a_tiny_benchmark_runs_resumes_and_renders(tmp_path):
     assert (runs / "recon" / "seed_0.json").stat().st_mtime_ns == stamp
 
 
+def test_the_page_names_run_files_as_its_command_names_the_runs_folder(tmp_path, monkeypatch):
+    runs = tmp_path / "trained" / "runs"  # trained under an absolute path ...
+    argv = [*TINY, "--budget", "128", "--seeds", "0", "--workers", "1", "--out", str(tmp_path / "first.md")]
+    argv += ["--validation-episodes", "1", "--hyperparams", "n_steps:64", "batch_size:64", "policy_kwargs:dict(d_model=16)"]
+    bench.main([*argv, "--runs", str(runs)])
+    assert json.loads((runs / "recon" / "seed_0.json").read_text())["path"] == str(runs / "recon" / "seed_0.json")
+    (tmp_path / "trained").rename(tmp_path / "moved")  # ... then moved, and rendered from the repository's root
+    monkeypatch.chdir(tmp_path)
+    bench.main([*argv, "--runs", "moved/runs", "--out", "page.md", "--render-only"])
+    (run,) = json.loads((tmp_path / "page.json").read_text())["runs"]
+    assert run["path"] == "moved/runs/recon/seed_0.json"
+    assert run["train_log"] == "moved/runs/recon/seed_0_train/progress.csv"
+    assert run["best"]["zip"] == "moved/runs/recon/seed_0_best.zip"
+    for name in (run["path"], run["train_log"], run["best"]["zip"]):
+        assert (tmp_path / name).is_file(), name
+
+
 def test_evaluation_seeds_are_held_out_and_repeatable():
     first = bench.evaluate("random", "recon", 3, {"max_cycles": 30})
     again = bench.evaluate("random", "recon", 3, {"max_cycles": 30})

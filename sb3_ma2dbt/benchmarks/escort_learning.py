@@ -1134,6 +1134,33 @@ def _tasks(
     return tasks
 
 
+def relocated(record: dict[str, Any], runs: pathlib.Path) -> dict[str, Any]:
+    """A run's record with its file names under ``runs`` as this command names the folder.
+
+    A record names its files (``path``, ``train_log``, ``best.zip``) as the training command named the runs folder,
+    often an absolute path on the machine that trained it; the page's JSON should name them as the page's command
+    does (relative to the repository, so that anyone's ``--render-only`` finds them), also after the folder moved.
+
+    :param record: the record as stored (``<runs>/<level>/seed_<s>.json``)
+    :param runs: the runs folder as given on this command line
+    :return: a copy whose file names start with ``runs`` (names outside the stored folder are kept)
+    """
+    stored = pathlib.Path(record["path"]).parent.parent
+
+    def move(name: str) -> str:
+        try:
+            return str(runs / pathlib.Path(name).relative_to(stored))
+        except ValueError:
+            return name
+
+    record = {**record, "path": move(record["path"])}
+    if "train_log" in record:
+        record["train_log"] = move(record["train_log"])
+    if "best" in record:
+        record["best"] = {**record["best"], "zip": move(record["best"]["zip"])}
+    return record
+
+
 def main(argv: list[str] | None = None) -> None:
     """Train what is missing, then write the page.
 
@@ -1177,7 +1204,7 @@ def main(argv: list[str] | None = None) -> None:
         for seed in args.seeds:
             path = runs / level / f"seed_{seed}.json"
             if path.exists():
-                records.append(json.loads(path.read_text()))
+                records.append(relocated(json.loads(path.read_text()), runs))
     if not records:
         raise SystemExit("no finished runs to render")
     refs = {}
