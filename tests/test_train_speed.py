@@ -2,6 +2,8 @@
 
 import pathlib
 
+import pytest
+
 from sb3_ma2dbt.benchmarks import train_speed
 
 
@@ -39,14 +41,34 @@ def test_the_before_table_times_mat_and_ma2dbt_against_a_copy_of_the_package(tmp
 
 
 def test_time_update_refuses_a_block_for_mat() -> None:
-    import pytest
-
     with pytest.raises(ValueError, match="MAT without one"):
         train_speed.time_update("delight", threads=1, repeats=1, algo="MAT")
 
 
 def test_an_empty_update_rollout_is_refused() -> None:
-    import pytest
-
     with pytest.raises(SystemExit):
         train_speed.main(["--update-rollout", "0", "--no-scale", "--algos", "PPO"])
+
+
+def test_the_rollout_device_reaches_the_transformer_rows_and_the_page(tmp_path: pathlib.Path) -> None:
+    out = tmp_path / "train_speed.md"
+    argv = ["--algos", "MA2DBT", "PPO", "--timesteps", "64", "--n-steps", "32", "--batch-size", "32", "--n-epochs", "1"]
+    train_speed.main([*argv, "--no-scale", "--in-process", "--device", "cpu", "--rollout-device", "cpu", "--out", str(out)])
+    page = out.read_text()
+    assert "device cpu, MA2DBT and MAT deciding on cpu (`rollout_device`)" in page
+    (row,) = [line for line in page.splitlines() if line.startswith("| MA2DBT (DeLighT")]
+    rate, hours = float(row.split("|")[2]), float(row.split("|")[7])
+    assert abs(hours - 5_000_000 / rate / 3600) <= 0.05 + 0.01 * hours  # the paper's budget at the printed rate
+    model = train_speed.build("MA2DBT", 2, 1, 8, 8, 1, rollout_device="cpu")
+    assert model.rollout_device == "cpu"
+    assert train_speed.build("PPO", 2, 1, 8, 8, 1).device.type == "cpu"
+
+
+def test_an_absent_cuda_device_is_one_error(capsys) -> None:
+    import torch as th
+
+    if th.cuda.is_available():
+        return
+    with pytest.raises(SystemExit):
+        train_speed.main(["--device", "cuda", "--no-scale", "--algos", "PPO"])
+    assert "CUDA is not available" in capsys.readouterr().err

@@ -38,6 +38,8 @@ from collections.abc import Callable
 from typing import Any
 
 ENV_ID = "EscortEnv-v0"
+#: The paper's escort budget (team-steps per run, thesis 6.3): the main table says how long it takes at each rate.
+PAPER_BUDGET = 5_000_000
 ALGOS = ("MA2DBT", "MA2DBT-vanilla", "MAT", "MAPPO", "IPPO", "MADDPG", "PPO")
 LABELS = {
     "MA2DBT": "MA2DBT (DeLighT, split)",
@@ -51,7 +53,17 @@ LABELS = {
 BEFORE_ROWS = {"delight": "MA2DBT, DeLighT", "vanilla": "MA2DBT, vanilla", "mat": "MAT (preset)"}
 
 
-def build(algo: str, n_agents: int, n_envs: int, n_steps: int, batch_size: int, n_epochs: int, seed: int = 0) -> Any:
+def build(
+    algo: str,
+    n_agents: int,
+    n_envs: int,
+    n_steps: int,
+    batch_size: int,
+    n_epochs: int,
+    seed: int = 0,
+    device: str = "cpu",
+    rollout_device: str | None = None,
+) -> Any:
     """A fresh model of one algorithm on ``n_envs`` escort team views.
 
     :param algo: one of :data:`ALGOS`
@@ -61,6 +73,8 @@ def build(algo: str, n_agents: int, n_envs: int, n_steps: int, batch_size: int, 
     :param batch_size: team-steps per minibatch (MADDPG: transitions per gradient step)
     :param n_epochs: passes over each rollout
     :param seed: the seed
+    :param device: the torch device every algorithm trains on
+    :param rollout_device: MA2DBT's and MAT's ``rollout_device`` (None: they decide on ``device``)
     :return: the model
     """
     import gymnasium as gym
@@ -73,17 +87,18 @@ def build(algo: str, n_agents: int, n_envs: int, n_steps: int, batch_size: int, 
     from sb3_ma2dbt.maddpg import MADDPG
     from sb3_ma2dbt.mappo import MAPPO
 
-    common = {"seed": seed, "device": "cpu"}
+    common = {"seed": seed, "device": device}
     ppo = {"n_steps": n_steps, "batch_size": batch_size, "n_epochs": n_epochs, **common}
+    transformer = {**ppo, "rollout_device": rollout_device}
     if algo == "IPPO":
         return IPPO(ENV_ID, n_copies=n_envs, env_kwargs={"n_agents": n_agents}, **{**ppo, "batch_size": batch_size * n_agents})
     venv = DummyVecEnv([lambda: gym.make(ENV_ID, n_agents=n_agents) for _ in range(n_envs)])
     if algo == "MA2DBT":
-        return MA2DBT("MlpPolicy", venv, **ppo)
+        return MA2DBT("MlpPolicy", venv, **transformer)
     if algo == "MA2DBT-vanilla":
-        return MA2DBT("MlpPolicy", venv, policy_kwargs={"block": "vanilla"}, **ppo)
+        return MA2DBT("MlpPolicy", venv, policy_kwargs={"block": "vanilla"}, **transformer)
     if algo == "MAT":
-        return MAT("MlpPolicy", venv, **ppo)
+        return MAT("MlpPolicy", venv, **transformer)
     if algo == "MAPPO":
         return MAPPO("MlpPolicy", venv, **ppo)
     if algo == "PPO":
@@ -93,21 +108,34 @@ def build(algo: str, n_agents: int, n_envs: int, n_steps: int, batch_size: int, 
     raise ValueError(f"Unknown algorithm {algo!r}; choose from {ALGOS}.")
 
 
-def _timed(record: list[float], method: Callable[..., Any]) -> Callable[..., Any]:
-    """``method`` that appends the seconds of each call to ``record``."""
+def _timed(record: list[float], method: Callable[..., Any], sync: Callable[[], None] | None = None) -> Callable[..., Any]:
+    """``method`` that appends the seconds of each call to ``record`` (``sync``: wait for queued GPU work first)."""
 
     def wrapper(*args: Any, **kwargs: Any) -> Any:
+        if sync is not None:
+            sync()
         start = time.perf_counter()
         try:
             return method(*args, **kwargs)
         finally:
+            if sync is not None:
+                sync()
             record.append(time.perf_counter() - start)
 
     return wrapper
 
 
 def run_cell(
-    algo: str, n_agents: int, n_envs: int, n_steps: int, batch_size: int, n_epochs: int, timesteps: int, threads: int
+    algo: str,
+    n_agents: int,
+    n_envs: int,
+    n_steps: int,
+    batch_size: int,
+    n_epochs: int,
+    timesteps: int,
+    threads: int,
+    device: str = "cpu",
+    rollout_device: str | None = None,
 ) -> dict[str, float]:
     """Train one model and time it (in this process).
 
@@ -119,16 +147,21 @@ def run_cell(
     :param n_epochs: passes over each rollout
     :param timesteps: team-steps to train (at least two rollouts: the first is dropped)
     :param threads: ``torch.set_num_threads``
+    :param device: the training device (``"cuda"``: the times wait for the GPU's queued work)
+    :param rollout_device: MA2DBT's and MAT's ``rollout_device``
     :return: team-steps/s, rollout and update seconds per 1000 kept team-steps, update ms per minibatch, peak MB
+        (and, on CUDA, the peak GPU memory allocated)
     """
     import torch as th
 
     th.set_num_threads(threads)
-    model = build(algo, n_agents, n_envs, n_steps, batch_size, n_epochs)
+    model = build(algo, n_agents, n_envs, n_steps, batch_size, n_epochs, device=device, rollout_device=rollout_device)
     rollouts: list[float] = []
     updates: list[float] = []
-    model.collect_rollouts = _timed(rollouts, model.collect_rollouts)
-    model.train = _timed(updates, model.train)
+    cuda = th.device(device).type == "cuda"
+    sync = th.cuda.synchronize if cuda else None
+    model.collect_rollouts = _timed(rollouts, model.collect_rollouts, sync)
+    model.train = _timed(updates, model.train, sync)
     per_team_step = n_agents if algo == "IPPO" else 1  # IPPO counts agent-steps
     # team-steps of one collect_rollouts call (MADDPG: its train_freq of 100 vec-env steps)
     rollout_size = (100 if algo == "MADDPG" else n_steps) * n_envs
@@ -138,7 +171,7 @@ def run_cell(
     steps = rollout_size * len(kept_rollouts)
     rollout_s, update_s = sum(kept_rollouts), sum(kept_updates)
     minibatches = n_epochs * math.ceil(rollout_size / batch_size) if algo != "MADDPG" else 1
-    return {
+    result = {
         "steps_per_s": steps / (rollout_s + update_s),
         "rollout_s": rollout_s,
         "update_s": update_s,
@@ -146,6 +179,9 @@ def run_cell(
         "update_ms_per_minibatch": 1e3 * statistics.median(kept_updates) / minibatches if kept_updates else float("nan"),
         "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
     }
+    if cuda:
+        result["peak_gpu_mb"] = th.cuda.max_memory_allocated() / 2**20
+    return result
 
 
 def time_update(
@@ -227,19 +263,38 @@ def _load() -> str:
     return ", ".join(f"{x:.2f}" for x in os.getloadavg()) + f" on {os.cpu_count()} CPUs"
 
 
+def _placement(device: str, rollout_device: str | None) -> str:
+    """Where the runs trained and decided, in words (the GPU's name on CUDA).
+
+    :param device: ``--device``
+    :param rollout_device: ``--rollout-device``
+    :return: e.g. ``"device cpu"`` or ``"device cuda (NVIDIA H100 80GB HBM3), MA2DBT and MAT deciding on cpu"``
+    """
+    import torch as th
+
+    text = f"device {device}"
+    if th.device(device).type == "cuda":
+        text += f" ({th.cuda.get_device_name(th.device(device))}, torch {th.__version__}, CUDA {th.version.cuda})"
+    if rollout_device is not None:
+        text += f", MA2DBT and MAT deciding on {rollout_device} (`rollout_device`)"
+    return text
+
+
 def main_table(results: dict[str, dict[str, float]]) -> str:
-    """The markdown table of the main run (one row per algorithm, then the MA2DBT / PPO ratio)."""
+    """The markdown table of the main run (one row per algorithm; a peak GPU memory column where a run had one)."""
+    gpu = any("peak_gpu_mb" in r for r in results.values())
     lines = [
         "| algorithm | team-steps/s | rollout s / 1k steps | update s / 1k steps | update share | update ms / minibatch "
-        "| peak MB |",
-        "|---|---|---|---|---|---|---|",
+        f"| hours for {PAPER_BUDGET / 1e6:.0f}M team-steps | peak MB |" + (" peak GPU MB |" if gpu else ""),
+        "|---|---|---|---|---|---|---|---|" + ("---|" if gpu else ""),
     ]
     for algo, r in results.items():
         k = 1000 / r["steps"]
         share = r["update_s"] / (r["rollout_s"] + r["update_s"])
         lines.append(
             f"| {LABELS[algo]} | {r['steps_per_s']:.0f} | {r['rollout_s'] * k:.2f} | {r['update_s'] * k:.2f} | {share:.0%} "
-            f"| {r['update_ms_per_minibatch']:.1f} | {r['peak_mb']:.0f} |"
+            f"| {r['update_ms_per_minibatch']:.1f} | {PAPER_BUDGET / r['steps_per_s'] / 3600:.1f} | {r['peak_mb']:.0f} |"
+            + (f" {r['peak_gpu_mb']:.0f} |" if gpu else "")
         )
     return "\n".join(lines)
 
@@ -274,6 +329,10 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--n-epochs", type=int, default=10)
     parser.add_argument("--threads", type=int, nargs="+", default=[1, 2], help="thread counts of the scale table")
     parser.add_argument("--main-threads", type=int, default=1, help="threads of the main table")
+    parser.add_argument("--device", default="cpu", help="the torch device every algorithm trains on (e.g. cuda)")
+    parser.add_argument(
+        "--rollout-device", default=None, help="MA2DBT's and MAT's rollout_device (default: decide on --device)"
+    )
     parser.add_argument("--algos", nargs="+", default=list(ALGOS), choices=ALGOS)
     parser.add_argument("--agents", type=int, nargs="+", default=[2, 6, 12], help="n_agents of the scale table")
     parser.add_argument("--envs", type=int, nargs="+", default=[1, 8, 16], help="n_envs of the scale table")
@@ -296,14 +355,23 @@ def main(argv: list[str] | None = None) -> None:
     if args.worker is not None:
         _worker(args.worker)
         return
+    from sb3_ma2dbt.common.devices import check_device
+
+    try:
+        check_device(args.device)
+        if args.rollout_device is not None:
+            check_device(args.rollout_device)
+    except ValueError as error:
+        parser.error(str(error))
     if args.update_rollout < 1:
         parser.error(f"--update-rollout must be at least 1 team-step, got {args.update_rollout}")
     load_start, started = _load(), time.perf_counter()
     settings = {"n_steps": args.n_steps, "batch_size": args.batch_size, "n_epochs": args.n_epochs}
+    placement = {"device": args.device, "rollout_device": args.rollout_device}
 
     results = {}
     for algo in args.algos:
-        kwargs = {"algo": algo, "n_agents": 6, "n_envs": args.n_envs, "timesteps": args.timesteps, **settings}
+        kwargs = {"algo": algo, "n_agents": 6, "n_envs": args.n_envs, "timesteps": args.timesteps, **settings, **placement}
         results[algo] = in_subprocess(
             {"fn": "cell", "kwargs": {**kwargs, "threads": args.main_threads}}, in_process=args.in_process
         )
@@ -339,6 +407,7 @@ def main(argv: list[str] | None = None) -> None:
                     "n_epochs": args.n_epochs,
                     "timesteps": args.scale_timesteps,
                     "threads": threads,
+                    **placement,
                 }
                 m = in_subprocess({"fn": "cell", "kwargs": {"algo": "MA2DBT", **kwargs}}, in_process=args.in_process)
                 p = None
@@ -377,7 +446,8 @@ Command: `{command.strip()}` ({time.perf_counter() - started:.0f} s).
 
 Team-steps per second of `model.learn` (rollout + update) for every algorithm on the escort env with the same
 settings: {args.n_envs} env(s), n_steps {args.n_steps}, batch {args.batch_size} team-steps, {args.n_epochs} epochs
-(MA2DBT's defaults when these are 1, 256, 256, 10), 6 UAVs (36 tokens per decision), {args.main_threads} thread(s).
+(MA2DBT's defaults when these are 1, 256, 256, 10), 6 UAVs (36 tokens per decision), {args.main_threads} thread(s),
+{_placement(args.device, args.rollout_device)}.
 Each run: {args.timesteps} team-steps in its own process, its first iteration (a rollout and an update: C compilation,
 allocation) dropped; the columns are per 1000 kept team-steps. These are short budgets (seconds per run):
 one timing each, not a median; the machine is shared, so read ratios within a table, not absolute numbers across

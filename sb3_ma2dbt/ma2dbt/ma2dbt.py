@@ -99,6 +99,21 @@ def clipped_surrogate(
     return -surrogate.mean(), ratio
 
 
+def _checked_rollout_device(rollout_device: th.device | str | None) -> str | None:
+    """``rollout_device`` as a device name (None stays None), refused where it is ambiguous or absent.
+
+    :param rollout_device: the constructor's argument
+    :return: e.g. ``"cpu"`` or ``"cuda:0"``; None: decide on the policy's own device
+    :raises ValueError: for ``"auto"`` or a CUDA device without CUDA
+    """
+    if rollout_device is None:
+        return None
+    if rollout_device == "auto":
+        raise ValueError("rollout_device='auto' is ambiguous: pass None (decide on `device`) or a device, e.g. 'cpu'.")
+    check_device(rollout_device)
+    return str(th.device(rollout_device))
+
+
 class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
     """Multi-Agent Multi-Action DeLighT Baseline Transformer (MA2DBT).
 
@@ -191,6 +206,12 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
     :param verbose: 0 none, 1 training information, 2 debug
     :param seed: seed of the pseudo-random generators
     :param device: torch device
+    :param rollout_device: where the rollout decides (beyond the paper's code, a speed option): None, on the policy's
+        own ``device``; a device such as ``"cpu"``, with a copy of the policy there whose weights are refreshed from
+        the trained policy at the start of every rollout. With ``device="cuda"``, ``rollout_device="cpu"`` keeps the
+        compiled CPU decision path (:mod:`~sb3_ma2dbt.common.fast_decode`: one team-step of a few teams is many small
+        kernels on a GPU) while the update runs on the GPU. The maths is the same (the same weights decide); on the
+        same device as ``device`` the copy changes nothing, not even the random numbers
     :param _init_setup_model: build the networks at construction
     """
 
@@ -234,9 +255,11 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         verbose: int = 0,
         seed: int | None = None,
         device: th.device | str = "auto",
+        rollout_device: th.device | str | None = None,
         _init_setup_model: bool = True,
     ) -> None:
         check_device(device)
+        rollout_device = _checked_rollout_device(rollout_device)
         if env is None and isinstance(policy, str) and policy not in self.policy_aliases:
             if policy not in gym.registry:
                 raise ValueError(
@@ -328,6 +351,8 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         self.critic_value_norm = critic_value_norm
         self.critic_bootstrap = critic_bootstrap
         self.critic_kwargs = dict(critic_kwargs or {})
+        self.rollout_device = rollout_device
+        self._rollout_policy: TeamTransformerPolicy | None = None
         self.state_dim: int | None = None
         self.state_source: str | None = None
         self.algorithm_class = f"{type(self).__module__}.{type(self).__qualname__}"
@@ -495,6 +520,7 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         if not hasattr(self, "_masks_supported"):
             self._masks_supported = env.has_attr("action_masks") and any(env.get_attr("provides_action_masks"))
         self.policy.set_training_mode(False)
+        actor = self._acting_policy()
         n_steps = 0
         rollout_buffer.reset()
         callback.on_rollout_start()
@@ -502,9 +528,9 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         dones = np.zeros(env.num_envs, dtype=bool)
         while n_steps < n_rollout_steps:
             with th.no_grad():
-                obs_tensor = obs_as_tensor(self._last_obs, self.device)  # type: ignore[arg-type]
-                masks_tensor = None if action_masks is None else th.as_tensor(action_masks, device=self.device)
-                actions, values, log_probs = self.policy(obs_tensor, action_masks=masks_tensor)
+                obs_tensor = obs_as_tensor(self._last_obs, actor.device)  # type: ignore[arg-type]
+                masks_tensor = None if action_masks is None else th.as_tensor(action_masks, device=actor.device)
+                actions, values, log_probs = actor(obs_tensor, action_masks=masks_tensor)
             actions_np = actions.cpu().numpy()
             new_obs, rewards, dones, infos = env.step(actions_np)
             self.num_timesteps += env.num_envs
@@ -523,9 +549,9 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
                     and infos[idx].get("terminal_observation") is not None
                     and infos[idx].get("TimeLimit.truncated", False)
                 ):
-                    terminal_obs = self.policy.obs_to_tensor(infos[idx]["terminal_observation"])[0]
+                    terminal_obs = actor.obs_to_tensor(infos[idx]["terminal_observation"])[0]
                     with th.no_grad():
-                        terminal_value = self.policy.predict_values(terminal_obs)[0]  # type: ignore[arg-type]
+                        terminal_value = actor.predict_values(terminal_obs)[0]  # type: ignore[arg-type]
                     agent_rewards[idx] += self.gamma * terminal_value.cpu().numpy()
             rollout_buffer.add(
                 self._last_obs,  # type: ignore[arg-type]
@@ -544,10 +570,10 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
             action_masks = self._action_masks(env)
 
         with th.no_grad():
-            last_obs = obs_as_tensor(new_obs, self.device)  # type: ignore[arg-type]
-            values = self.policy.predict_values(last_obs)
+            values = actor.predict_values(obs_as_tensor(new_obs, actor.device))  # type: ignore[arg-type]
         rollout_buffer.compute_returns_and_advantage(last_values=values, dones=dones)
         if self.uses_critic:
+            last_obs = obs_as_tensor(new_obs, self.device)  # type: ignore[arg-type]
             masks_tensor = None if action_masks is None else th.as_tensor(action_masks, device=self.device)
             with th.no_grad():
                 next_actions = self.policy(last_obs, action_masks=masks_tensor)[0]  # a ~ π at the bootstrap state
@@ -555,6 +581,24 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         callback.update_locals(locals())
         callback.on_rollout_end()
         return True
+
+    def _acting_policy(self) -> TeamTransformerPolicy:
+        """The policy that decides in a rollout: the trained one, or its copy on ``rollout_device``, refreshed now.
+
+        :return: a policy in evaluation mode with the trained policy's current weights
+        """
+        if self.rollout_device is None:
+            return self.policy
+        if self._rollout_policy is None:
+            with th.random.fork_rng(devices=[]):  # building it initialises weights: leave the seeded stream as it was
+                copy = self.policy_class(  # type: ignore[call-arg]
+                    self.observation_space, self.action_space, self.lr_schedule, **self.policy_kwargs
+                )
+            self._rollout_policy = copy.to(self.rollout_device)  # type: ignore[assignment]
+        assert self._rollout_policy is not None
+        self._rollout_policy.load_state_dict(self.policy.state_dict())
+        self._rollout_policy.set_training_mode(False)
+        return self._rollout_policy
 
     @th.no_grad()
     def _critic_advantages_and_targets(
@@ -805,4 +849,10 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         )
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_masks_supported", "_last_states", "_q_explained_variance"]
+        return [
+            *super()._excluded_save_params(),
+            "_masks_supported",
+            "_last_states",
+            "_q_explained_variance",
+            "_rollout_policy",
+        ]
