@@ -506,3 +506,15 @@ def test_an_interrupted_curriculum_run_resumes_in_its_stage(tmp_path, monkeypatc
     assert record["resumed_at"] == [64]
     assert record["curriculum_history"] == [[0, "recon"], [64, "jam3"], [128, "full"]]
     assert [row["stage"] for row in record["curve"]] == ["recon", "recon", "jam3", "full", "full"]
+
+
+def test_the_goal_sentence_tells_a_shorter_run_from_a_miss():
+    refs = {"scripted": {"completion": [1.0, 1.0]}, "random": {"completion": [0.0, 0.0]}}
+    low = {"completion": [0.05, 0.07, 0.06]}  # mean 0.06, t half-width 0.025: the interval is far below 0.80
+    short = bench._goal_line("jam6", low, refs, 300_000)
+    assert "**not reached** at 15% of the goal's budget, 0.74 below it" in short and "missed" not in short
+    assert "**missed** by 0.74" in bench._goal_line("jam6", low, refs, 2_000_000)
+    high = {"completion": [0.95, 0.97, 0.96]}
+    assert "**met**" in bench._goal_line("jam6", high, refs, 300_000)  # reached within a shorter budget: met
+    wide = {"completion": [0.2, 0.9, 0.5]}
+    assert "not decided: the interval" in bench._goal_line("jam6", wide, refs, 300_000)

@@ -596,6 +596,12 @@ def _goal_line(
         verdict = f"not decided with one seed (goal {'reached' if mean >= target else 'not reached'} by its mean)"
     elif mean - half >= target:
         verdict = "**met** (the whole interval is above the goal)"
+    elif mean + half < target and budget < 0.99 * goal_budget:
+        # a shorter run cannot miss a goal "within" the goal's budget: it has not reached it yet
+        verdict = (
+            f"**not reached** at {budget / goal_budget:.0%} of the goal's budget, {target - mean:.2f} below it (the whole "
+            "interval is below the goal)"
+        )
     elif mean + half < target:
         verdict = f"**missed** by {target - mean:.2f} (the whole interval is below the goal)"
     else:
