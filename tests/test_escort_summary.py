@@ -119,3 +119,25 @@ def test_a_curriculum_page_says_its_stages(tmp_path):
     rows = {line.split("]")[0][3:]: line for line in out.read_text().splitlines() if line.startswith("| [")}
     assert "curriculum `recon:max_steps=5 full`" in rows["escort_learning_q.md"]
     assert "curriculum" not in rows["escort_learning_p.md"]
+
+
+def test_the_mean_curve_and_the_agreement_of_held_out_and_validation(tmp_path, capsys):
+    # three seeds, two points after the untrained one; validation = held-out + 0.1 at the second point (r = 1),
+    # reversed across seeds at the third (r = -1)
+    curves = {
+        0: [(0.0, 0.0), (0.2, 0.3), (0.9, 0.1)],
+        1: [(0.0, 0.0), (0.4, 0.5), (0.5, 0.5)],
+        2: [(0.0, 0.0), (0.6, 0.7), (0.1, 0.9)],
+    }
+    _page(tmp_path, "a", [_run(seed, curve, {}) for seed, curve in curves.items()])
+    escort_summary.main(["--curve", str(tmp_path / "a.json")])
+    out = capsys.readouterr().out
+    assert "a.json: 3 seeds" in out
+    assert "| 20,000 | 0.000 | 0.000 | – |" in out  # no spread across seeds: no correlation
+    assert "| 40,000 | 0.400 | 0.500 | 1.00 |" in out
+    assert "| 60,000 | 0.500 | 0.500 | -1.00 |" in out
+    assert "Mean curve: peak 0.500 at 60,000 team-steps, last 0.500." in out
+    # changes from the second point to the third, per seed: held-out +0.7, +0.1, -0.5; validation -0.2, 0.0, +0.2
+    d_held, d_val = np.array([0.7, 0.1, -0.5]), np.array([-0.2, 0.0, 0.2])  # r = -1 (exactly opposite, scaled)
+    assert f"mean |change| {np.abs(d_held).mean():.3f} held-out, {np.abs(d_val).mean():.3f} validation" in out
+    assert "Pearson's r of the held-out and validation changes -1.00." in out

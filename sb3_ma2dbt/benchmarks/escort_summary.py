@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import glob
 import inspect
+import itertools
 import json
 import pathlib
 from collections import Counter
@@ -219,6 +220,59 @@ def compare(first: pathlib.Path, second: pathlib.Path, level: str) -> str:
     return "\n".join(lines)
 
 
+def mean_curve(path: pathlib.Path, level: str) -> str:
+    """A page's curve averaged over its training seeds, held-out and validation side by side, and how well the two
+    agree across seeds at each point: whether one seed's swings between evaluation points are the policy's (both
+    sets of layouts see them: a high correlation) or the evaluation's noise (a low one).
+
+    :param path: a page's JSON
+    :param level: the level
+    :return: a markdown table (team-steps, the two means, Pearson's r across seeds) and a line on its peak
+    """
+    key = GOALS[level][0]
+    runs = [run for run in json.loads(path.read_text()).get("runs", []) if run.get("level") == level]
+    if not runs:
+        raise SystemExit(f"{path} has no runs on level {level!r}")
+    n_points = min(len(run["curve"]) for run in runs)
+    name = METRICS[key]
+    lines = [
+        f"{path.name}: {len(runs)} seeds, {name} of the sampled policy per evaluation point, mean over the seeds",
+        "",
+        f"| team-steps | held-out {name} | validation {name} | r across seeds |",
+        "|---:|---:|---:|---:|",
+    ]
+    held_means, changes = [], []
+    for i in range(n_points):
+        steps = runs[0]["curve"][i]["team_steps"]
+        held = np.array([float(np.mean(run["curve"][i]["sampled"][key])) for run in runs])
+        held_means.append(held.mean())
+        if all("validation" in run["curve"][i] for run in runs):
+            val = np.array([float(np.mean(run["curve"][i]["validation"][key])) for run in runs])
+            spread = held.std() > 0 and val.std() > 0 and len(runs) >= 3
+            r = f"{np.corrcoef(held, val)[0, 1]:.2f}" if spread else "–"
+            lines.append(f"| {steps:,} | {held.mean():.3f} | {val.mean():.3f} | {r} |")
+            changes.append((held, val))
+        else:
+            lines.append(f"| {steps:,} | {held.mean():.3f} | – | – |")
+    peak = int(np.argmax(held_means))
+    lines += [
+        "",
+        f"Mean curve: peak {held_means[peak]:.3f} at {runs[0]['curve'][peak]['team_steps']:,} team-steps, last "
+        f"{held_means[-1]:.3f}.",
+    ]
+    if len(changes) == n_points and n_points >= 3:
+        # a seed's change from one point to the next on each set of layouts, over all seeds and points
+        d_held = np.concatenate([b[0] - a[0] for a, b in itertools.pairwise(changes[1:])])
+        d_val = np.concatenate([b[1] - a[1] for a, b in itertools.pairwise(changes[1:])])
+        if d_held.std() > 0 and d_val.std() > 0:
+            lines.append(
+                f"Changes between consecutive points after the first (one per seed and point, {d_held.size}): "
+                f"mean |change| {np.abs(d_held).mean():.3f} held-out, {np.abs(d_val).mean():.3f} validation; Pearson's r "
+                f"of the held-out and validation changes {np.corrcoef(d_held, d_val)[0, 1]:.2f}."
+            )
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> None:
     """Parse arguments, read the pages, write the summary.
 
@@ -229,7 +283,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--pages", default=DEFAULT_PAGES, help="glob of the escort-learning JSON files to read")
     parser.add_argument("--out", default=None, help="the page (default: docs/results/escort_learning_summary_<level>.md)")
     parser.add_argument("--compare", nargs=2, metavar=("A", "B"), help="print two pages' curve statistics instead")
+    parser.add_argument("--curve", metavar="PAGE", help="print one page's curve averaged over its seeds instead")
     args = parser.parse_args(argv)
+    if args.curve:
+        print(mean_curve(pathlib.Path(args.curve), args.level))
+        return
     if args.compare:
         print(compare(pathlib.Path(args.compare[0]), pathlib.Path(args.compare[1]), args.level))
         return
