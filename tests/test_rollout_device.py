@@ -28,6 +28,14 @@ def test_a_rollout_copy_on_the_training_device_changes_nothing(tmp_path):
     assert np.array_equal(plain.rollout_buffer.log_probs, copied.rollout_buffer.log_probs)
 
 
+def test_with_a_critic_baseline_too():
+    plain, copied = _train(baseline="counterfactual"), _train(baseline="counterfactual", rollout_device="cpu")
+    for module in ("policy", "critic"):
+        pairs = zip(getattr(plain, module).state_dict().items(), getattr(copied, module).state_dict().items(), strict=True)
+        for (name, a), (_, b) in pairs:
+            assert th.equal(a, b), (module, name)
+
+
 def test_the_copy_decides_with_the_weights_of_the_rollout_start():
     model = MA2DBT("CoordinationGame-v0", n_steps=16, batch_size=16, n_epochs=1, seed=0, device="cpu", rollout_device="cpu")
     model.learn(16)  # one rollout, one update: the copy still holds the weights the rollout decided with
