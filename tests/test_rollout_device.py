@@ -69,6 +69,17 @@ def test_save_load_keeps_the_option_but_not_the_copy(tmp_path):
     assert loaded._rollout_policy is not None
 
 
+def test_a_zip_naming_an_absent_gpu_is_a_clear_error_when_it_trains(tmp_path):
+    if th.cuda.is_available():
+        return
+    model = _train(rollout_device="cpu")
+    model.rollout_device = "cuda"  # as if saved on a GPU machine
+    model.save(tmp_path / "gpu.zip")
+    loaded = MA2DBT.load(tmp_path / "gpu.zip", env=model.get_env(), device="cpu")
+    with pytest.raises(ValueError, match="CUDA is not available"):
+        loaded.learn(32, reset_num_timesteps=False)
+
+
 def test_presets_take_it_and_bad_devices_are_refused():
     assert MAT("CoordinationGame-v0", n_steps=8, device="cpu", rollout_device="cpu").rollout_device == "cpu"
     with pytest.raises(ValueError, match="ambiguous"):

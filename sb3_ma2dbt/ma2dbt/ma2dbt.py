@@ -590,6 +590,7 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         if self.rollout_device is None:
             return self.policy
         if self._rollout_policy is None:
+            check_device(self.rollout_device)  # a loaded zip's rollout_device may name a GPU this machine lacks
             with th.random.fork_rng(devices=[]):  # building it initialises weights: leave the seeded stream as it was
                 copy = self.policy_class(  # type: ignore[call-arg]
                     self.observation_space, self.action_space, self.lr_schedule, **self.policy_kwargs
