@@ -69,9 +69,8 @@ def test_save_load_keeps_the_option_but_not_the_copy(tmp_path):
     assert loaded._rollout_policy is not None
 
 
+@pytest.mark.skipif(th.cuda.is_available(), reason="CUDA is present here: the zip's GPU is not absent")
 def test_a_zip_naming_an_absent_gpu_is_a_clear_error_when_it_trains(tmp_path):
-    if th.cuda.is_available():
-        return
     model = _train(rollout_device="cpu")
     model.rollout_device = "cuda"  # as if saved on a GPU machine
     model.save(tmp_path / "gpu.zip")

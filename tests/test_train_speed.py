@@ -3,6 +3,7 @@
 import pathlib
 
 import pytest
+import torch as th
 
 from sb3_ma2dbt.benchmarks import train_speed
 
@@ -64,11 +65,8 @@ def test_the_rollout_device_reaches_the_transformer_rows_and_the_page(tmp_path: 
     assert train_speed.build("PPO", 2, 1, 8, 8, 1).device.type == "cpu"
 
 
+@pytest.mark.skipif(th.cuda.is_available(), reason="CUDA is present here: no absent device to refuse")
 def test_an_absent_cuda_device_is_one_error(capsys) -> None:
-    import torch as th
-
-    if th.cuda.is_available():
-        return
     with pytest.raises(SystemExit):
         train_speed.main(["--device", "cuda", "--no-scale", "--algos", "PPO"])
     assert "CUDA is not available" in capsys.readouterr().err
