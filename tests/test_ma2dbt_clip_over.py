@@ -21,7 +21,7 @@ from tests.dummy_envs import DyingEnv
 
 
 def _reference(log_ratio: list[list[float]], adv: list[list[float]], eps: float, groups: list[int] | None) -> float:
-    """−mean over (team-step, group) of min(r A, clip(r) A), r the product of the group's token ratios."""
+    """−(1 / (B·L)) Σ over (team-step, group) of min(r A, clip(r) A), r the product of the group's token ratios."""
     terms = []
     for lr_row, adv_row in zip(log_ratio, adv, strict=True):
         members = (
@@ -33,7 +33,7 @@ def _reference(log_ratio: list[list[float]], adv: list[list[float]], eps: float,
             r = math.exp(sum(lr_row[t] for t in tokens))
             a = sum(adv_row[t] for t in tokens) / len(tokens)
             terms.append(min(r * a, min(max(r, 1 - eps), 1 + eps) * a))
-    return -sum(terms) / len(terms)
+    return -sum(terms) / (len(log_ratio) * len(log_ratio[0]))
 
 
 @pytest.mark.parametrize("groups", [None, [0, 0, 1, 1, 1, 2], [0, 0, 0, 0, 0, 0], [2, 0, 1, 0, 2, 1]])
@@ -65,10 +65,28 @@ def test_team_gradient_is_the_joint_ratio_inside_the_region_and_zero_where_clipp
     adv = th.tensor([[2.0, 2.0, 2.0], [1.0, 1.0, 1.0]], dtype=th.float64)
     loss, _ = clipped_surrogate(log_ratio, adv, 0.2, th.zeros(3, dtype=th.long), 1)
     loss.backward()
-    # loss = −(r_0 · 2 + 1.2 · 1) / 2, d r_0 / d log r_t = r_0 for every token t of team-step 0
-    assert loss.item() == pytest.approx(-(2 * math.exp(0.05) + 1.2) / 2)
-    th.testing.assert_close(log_ratio.grad[0], th.full((3,), -math.exp(0.05), dtype=th.float64))
+    # loss = −(r_0 · 2 + 1.2 · 1) / (2 · 3) (B = 2 team-steps of L = 3 tokens), d r_0 / d log r_t = r_0 for every
+    # token t of team-step 0
+    assert loss.item() == pytest.approx(-(2 * math.exp(0.05) + 1.2) / 6)
+    th.testing.assert_close(log_ratio.grad[0], th.full((3,), -2 * math.exp(0.05) / 6, dtype=th.float64))
     th.testing.assert_close(log_ratio.grad[1], th.zeros(3, dtype=th.float64))
+
+
+@pytest.mark.parametrize("groups", [[0, 0, 1, 1, 1, 2], [0, 0, 0, 0, 0, 0], [0, 1, 2, 3, 4, 5]])
+def test_at_ratio_one_every_grouping_gives_each_token_eq_14s_gradient(groups):
+    # At π = π_old (every ratio 1, nothing clipped) with the team's advantage on every token, as gae gives, eq. 14's
+    # loss −(1 / (B·L)) Σ_t r_t Â has d / d log r_t = −Â_b / (B·L) for each token of team-step b; a grouped ratio
+    # r_g = Π r_t has d r_g / d log r_t = 1 there, so the grouped loss must give the same per-token gradient (its
+    # weight against vf_coef and ent_coef does not depend on clip_over).
+    adv_per_step = th.tensor([1.5, -0.5, 2.0, 0.25], dtype=th.float64)
+    adv = adv_per_step[:, None].expand(4, 6).clone()
+    log_ratio = th.zeros(4, 6, dtype=th.float64, requires_grad=True)
+    loss, _ = clipped_surrogate(log_ratio, adv, 0.2, th.tensor(groups), len(set(groups)))
+    loss.backward()
+    expected = (-adv_per_step / (4 * 6))[:, None].expand(4, 6)
+    th.testing.assert_close(log_ratio.grad, expected)
+    # its value is G / L of eq. 14's −mean Â: one term per group, each with the gradient of its |g| tokens' terms
+    assert loss.item() == pytest.approx(-len(set(groups)) / 6 * adv_per_step.mean().item())
 
 
 def _env(n_envs: int = 2):

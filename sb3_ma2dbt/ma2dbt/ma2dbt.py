@@ -76,9 +76,14 @@ def clipped_surrogate(
     groups (``clip_over="agent"``: the tokens of one agent, its composite action; ``"team"``: all L tokens, the
     joint action), a group g's ratio is the product of its tokens' ratios, r_g = exp(Σ_{t∈g} log r_t) (the
     decoder draws each token given the earlier ones, so the product is the ratio of the group's joint
-    probability), its advantage the mean of its tokens' Â_t, and the loss −mean over the B·G groups of
+    probability), its advantage the mean of its tokens' Â_t, and the loss −(1 / (B·L)) Σ over the B·G groups of
     min(r_g Â_g, clip(r_g) Â_g): the clipping then bounds how far the group's whole choice moves, where per-token
-    clipping bounds each factor only.
+    clipping bounds each factor only. The sum is divided by the B·L tokens, not by the B·G groups, so that
+    where no ratio clips and every token of a group has the group's advantage, each token's log π gets eq. 14's
+    gradient, −r Â / (B·L): the policy term keeps its weight against ``vf_coef`` and ``ent_coef`` (both
+    averaged over tokens) whatever ``clip_over`` is. Averaged over the B·G groups instead, it would weigh
+    L / G times more (36x for a team of 6 escort UAVs). The loss's value (logged as ``policy_gradient_loss``) is
+    then G / L of eq. 14's at ratio 1: one term per group carries the gradient of its tokens' terms.
 
     :param log_ratio: ``log π − log π_old`` of the taken tokens, ``(B, L)``
     :param advantages: the tokens' advantages Â_t, ``(B, L)``
@@ -87,6 +92,7 @@ def clipped_surrogate(
     :param n_groups: G (ignored without groups)
     :return: the loss (a scalar) and the ratios it clipped, ``(B, L)`` or ``(B, G)``
     """
+    n_tokens = log_ratio.shape[1]
     if groups is not None:
         batch = log_ratio.shape[0]
         counts = th.zeros(n_groups, dtype=advantages.dtype, device=advantages.device).index_add_(
@@ -96,7 +102,8 @@ def clipped_surrogate(
         advantages = advantages.new_zeros(batch, n_groups).index_add(1, groups, advantages) / counts  # (B, G)
     ratio = th.exp(log_ratio)
     surrogate = th.min(advantages * ratio, advantages * th.clamp(ratio, 1 - clip_range, 1 + clip_range))
-    return -surrogate.mean(), ratio
+    # Σ / (B·L): the mean over B·L tokens, or over B·G groups times G / L
+    return -surrogate.sum() / (log_ratio.shape[0] * n_tokens), ratio
 
 
 def _checked_rollout_device(rollout_device: th.device | str | None) -> str | None:
