@@ -50,3 +50,17 @@ def test_main_writes_the_page(tmp_path) -> None:
     assert "576 decision tokens" in page  # 16 team-steps x 36 tokens
     assert "other operators" in page  # more than 3 operators ran
     assert "| 1 | " in page.split("## bf16 autocast")[1]  # the precision row of one thread
+
+
+@pytest.mark.slow  # inductor compiles a forward and a backward graph: ~30 s alone, minutes on a busy machine
+def test_compile_section_times_the_compiled_pass_against_eager(tmp_path) -> None:
+    out = tmp_path / "update_profile.md"
+    update_profile.main(
+        ["--n-steps", "4", "--threads", "1", "--repeats", "1", "--passes", "1", "--top", "3", "--compile", "--out", str(out)]
+    )
+    section = out.read_text().split("## torch.compile")[1].split("## The operators")[0]
+    row = next(line for line in section.splitlines() if line.startswith("| 1 | "))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    eager_ms, compiled_ms, ratio, dlogp = float(cells[1]), float(cells[2]), cells[3], float(cells[5])
+    assert ratio == f"{eager_ms / compiled_ms:.2f}x"
+    assert dlogp < 1e-4  # the compiled pass computes the same log-probabilities

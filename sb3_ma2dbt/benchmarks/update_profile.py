@@ -15,7 +15,10 @@ decoder tokens), in one process:
   summed against everything else;
 * **bf16 autocast**: forward + backward under ``torch.autocast("cpu", dtype=torch.bfloat16)`` against float32,
   taking turns, with the largest change of a token's log-probability it causes (autocast changes the rounding,
-  so it could only ever be an option, never the default).
+  so it could only ever be an option, never the default);
+* **torch.compile** (``--compile``): forward + backward through ``torch.compile(policy.evaluate_actions,
+  dynamic=False)`` (inductor; its backward compiled too) against eager, taking turns, with the compile time and the
+  largest change of a token's log-probability (issue 13 item 1: an option only where it measures faster).
 
 The tables are printed and written to ``--out`` (``docs/results/update_profile.md``) with the command, the machine
 (including whether its CPU has AMX / AVX-512 bf16 units, which bf16 matmuls need to be fast) and its load.
@@ -127,14 +130,16 @@ def _median_ms(fn: Callable[[], Any], repeats: int) -> float:
     return statistics.median(times)
 
 
-def measure(model: Any, repeats: int, passes: int) -> dict[str, Any]:
-    """The parts, the operator table and the bf16 comparison of one minibatch (see the module docstring).
+def measure(model: Any, repeats: int, passes: int, compile_: bool = False) -> dict[str, Any]:
+    """The parts, the operator table, the bf16 and (optionally) the torch.compile comparison of one minibatch.
 
     :param model: an MA2DBT model whose rollout buffer is full
     :param repeats: timed calls per part (median)
     :param passes: profiled forward + backward passes
+    :param compile_: also time forward + backward through ``torch.compile(policy.evaluate_actions)``
     :return: ``forward_ms``, ``backward_ms`` (forward + backward), ``step_ms``, ``rows``, ``fp32_ms``, ``bf16_ms``,
-        ``bf16_max_dlogp`` and ``tokens``
+        ``bf16_max_dlogp``, ``tokens``; with ``compile_`` also ``eager_ms``, ``compiled_ms``, ``compile_s`` (the
+        first compiled call, compiling included) and ``compiled_max_dlogp``
     """
     from torch.profiler import ProfilerActivity, profile
 
@@ -142,8 +147,8 @@ def measure(model: Any, repeats: int, passes: int) -> dict[str, Any]:
     policy.set_training_mode(True)
     data = next(iter(model.rollout_buffer.get(model.batch_size)))
 
-    def forward() -> th.Tensor:
-        values, log_prob, entropy = policy.evaluate_actions(data.observations, data.actions, data.action_masks)
+    def forward(evaluate: Callable[..., tuple[th.Tensor, th.Tensor, th.Tensor]] = policy.evaluate_actions) -> th.Tensor:
+        values, log_prob, entropy = evaluate(data.observations, data.actions, data.action_masks)
         return values.float().mean() + log_prob.float().mean() + entropy.float().mean()
 
     def forward_backward() -> None:
@@ -184,7 +189,31 @@ def measure(model: Any, repeats: int, passes: int) -> dict[str, Any]:
         with th.autocast("cpu", dtype=th.bfloat16):
             lp16 = policy.evaluate_actions(data.observations, data.actions, data.action_masks)[1]
     policy.optimizer.zero_grad()
+    compiled: dict[str, float] = {}
+    if compile_:
+        evaluate_compiled = th.compile(policy.evaluate_actions, dynamic=False)
+
+        def forward_backward_compiled() -> None:
+            policy.optimizer.zero_grad()
+            forward(evaluate_compiled).backward()
+
+        start = time.perf_counter()
+        forward_backward_compiled()  # compiles the forward and the backward graphs
+        compiled["compile_s"] = time.perf_counter() - start
+        eager, fast = [], []
+        for _ in range(repeats):  # taking turns, as for bf16
+            eager.append(_median_ms(forward_backward, 3))
+            fast.append(_median_ms(forward_backward_compiled, 3))
+        with th.no_grad():
+            lp_compiled = evaluate_compiled(data.observations, data.actions, data.action_masks)[1]
+        compiled.update(
+            eager_ms=statistics.median(eager),
+            compiled_ms=statistics.median(fast),
+            compiled_max_dlogp=float((lp_compiled - lp32).abs().max()),
+        )
+        policy.optimizer.zero_grad()
     return {
+        **compiled,
         "forward_ms": forward_ms,
         "backward_ms": backward_ms,
         "step_ms": step_ms,
@@ -217,6 +246,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--top", type=int, default=20, help="operator rows shown per thread count")
     parser.add_argument("--out", default="docs/results/update_profile.md")
     parser.add_argument("--note", default="", help="a paragraph for the page (e.g. what else the machine ran)")
+    parser.add_argument("--compile", action="store_true", help="also time torch.compile(evaluate_actions) against eager")
     args = parser.parse_args(argv)
     command = "python -m sb3_ma2dbt.benchmarks.update_profile " + shlex.join(argv if argv is not None else sys.argv[1:])
     load = os.getloadavg()
@@ -231,11 +261,16 @@ def main(argv: list[str] | None = None) -> None:
         "| threads | float32 forward + backward ms | bf16 autocast ms | bf16 vs float32 | largest change of a token's log π |",
         "|---:|---:|---:|---:|---:|",
     ]
+    compiling = [
+        "| threads | eager forward + backward ms | compiled ms | compiled vs eager | compile s "
+        "| largest change of a token's log π |",
+        "|---:|---:|---:|---:|---:|---:|",
+    ]
     sections = []
     tokens = 0
     for threads in args.threads:
         th.set_num_threads(threads)
-        result = measure(model, args.repeats, args.passes)
+        result = measure(model, args.repeats, args.passes, compile_=args.compile)
         tokens = result["tokens"]
         rows = result["rows"]
         parts.append(
@@ -246,6 +281,12 @@ def main(argv: list[str] | None = None) -> None:
             f"| {threads} | {result['fp32_ms']:.1f} | {result['bf16_ms']:.1f} | "
             f"{result['fp32_ms'] / result['bf16_ms']:.2f}x | {result['bf16_max_dlogp']:.2e} |"
         )
+        if args.compile:
+            compiling.append(
+                f"| {threads} | {result['eager_ms']:.1f} | {result['compiled_ms']:.1f} | "
+                f"{result['eager_ms'] / result['compiled_ms']:.2f}x | {result['compile_s']:.0f} | "
+                f"{result['compiled_max_dlogp']:.2e} |"
+            )
         total = sum(r.ms_per_pass for r in rows)
         table = ["| operator | ms per pass | calls per pass | share |", "|---|---:|---:|---:|"]
         table += [f"| `{r.label}` | {r.ms_per_pass:.2f} | {r.calls_per_pass:g} | {r.share:.1%} |" for r in rows[: args.top]]
@@ -259,6 +300,18 @@ def main(argv: list[str] | None = None) -> None:
     parts_table, precision_table = "\n".join(parts), "\n".join(precision)
     print(parts_table)
     print(precision_table)
+    compile_section = ""
+    if args.compile:
+        print("\n".join(compiling))
+        compile_section = f"""
+## torch.compile
+
+Forward + backward through `torch.compile(policy.evaluate_actions, dynamic=False)` (inductor, the backward graph
+compiled too) against eager, taking {args.repeats} turns of a warm-up and 3 timed calls each, the median of the
+turns' medians; "compile s" is the first compiled call, compiling included. Above 1x: compiled faster.
+
+{chr(10).join(compiling)}
+"""
     page = f"""# Where one minibatch of MA2DBT's PPO update spends its time
 
 Produced by `{command}` ({elapsed:.0f} s).
@@ -282,7 +335,7 @@ difference of a token's log-probability between the two forward passes, which sh
 maths (rounding), so it could be an option but never the default. Above 1x: bf16 faster.
 
 {precision_table}
-
+{compile_section}
 ## The operators
 
 `torch.profiler`'s self CPU time of forward + backward over {args.passes} passes, per pass, the {args.top} largest

@@ -294,8 +294,9 @@ class DExTra(nn.Module):
         z = F.silu(self.in_norm(self.in_proj(x.reshape(-1, x.shape[-1]))))  # (M, d_h)
         m = z.shape[0]
         w_last, w_z = self.out_proj.weight.split([d_o, d_h], dim=1)  # (d_o, d_o), (d_o, d_h)
-        mix_weights = [layer.weight[:, layer.in_group - d_h :].transpose(0, 1).reshape(d_h, -1) for layer in self.layers[1:]]
-        mix_biases = [layer.bias.reshape(-1) for layer in self.layers[1:]]
+        later = list(self.layers)[1:]  # not self.layers[1:]: slicing builds a ModuleList, whose registration hooks fire
+        mix_weights = [layer.weight[:, layer.in_group - d_h :].transpose(0, 1).reshape(d_h, -1) for layer in later]
+        mix_biases = [layer.bias.reshape(-1) for layer in later]
         mix = torch.addmm(torch.cat([*mix_biases, self.out_proj.bias]), z, torch.cat([*mix_weights, w_z.t()], dim=1))
         mix_parts = mix.split([*self.layout.widths[1:], d_o], dim=1)  # (M, w_i) for layers 2..N, then (M, d_o)
         h = z
