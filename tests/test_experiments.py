@@ -186,6 +186,27 @@ def test_a_tiny_grid_on_the_local_backend(local_grid: Path) -> None:
         run_grid(load_spec(local_grid / "spec.yml"), local_grid.parent, scale=2.0, progress=False)
 
 
+def test_algos_runs_one_algorithm_first_and_the_full_command_finishes_the_rest(tmp_path: Path, capsys) -> None:
+    spec_path = _write(tmp_path, _tiny(seeds=[0]))
+    with pytest.raises(SpecError, match=r"--algos names 'mat', not among the spec's algorithms: mappo, ma2dbt_small"):
+        run_grid(load_spec(spec_path), tmp_path / "out", algos=["mat"], progress=False)
+    assert not (tmp_path / "out").exists()  # refused before anything ran
+    report = run_grid(load_spec(spec_path), tmp_path / "out", algos=["mappo"], progress=False)
+    assert report.total == 1 and report.finished == ["mappo/CoordinationGame-v0/seed_0"]
+    first = (tmp_path / "out" / "tiny" / "mappo/CoordinationGame-v0/seed_0" / RESULT).read_bytes()
+    with pytest.raises(SystemExit) as exit_:
+        main(["run", str(spec_path), "--out", str(tmp_path / "out"), "--dry-run"])
+    assert exit_.value.code == 0
+    assert capsys.readouterr().out.splitlines()[:2] == [
+        "done mappo/CoordinationGame-v0/seed_0 team_steps=32 eval_every=16",
+        "todo ma2dbt_small/CoordinationGame-v0/seed_0 team_steps=32 eval_every=16",
+    ]
+    report = run_grid(load_spec(spec_path), tmp_path / "out", progress=False)
+    assert report.skipped == 1 and report.finished == ["ma2dbt_small/CoordinationGame-v0/seed_0"]
+    assert (tmp_path / "out" / "tiny" / "mappo/CoordinationGame-v0/seed_0" / RESULT).read_bytes() == first  # not redone
+    assert len((tmp_path / "out" / "tiny" / "summary.csv").read_text().splitlines()) == 1 + 2
+
+
 def test_the_same_grid_on_ray_gives_the_same_results(local_grid: Path, tmp_path: Path) -> None:
     pytest.importorskip("ray", reason="the Ray backend needs the ray extra: pip install 'sb3_ma2dbt[ray]'")
     report = run_grid(load_spec(local_grid / "spec.yml"), tmp_path / "out", backend="ray", workers=2, progress=False)

@@ -4,6 +4,7 @@ Examples::
 
     python -m sb3_ma2dbt.experiments run experiments/fig5_go_together.yml --out results --workers 2
     python -m sb3_ma2dbt.experiments run experiments/fig5_go_together.yml --out results --scale 0.25
+    python -m sb3_ma2dbt.experiments run experiments/escort_recon_algos.yml --out results --algos mappo
     python -m sb3_ma2dbt.experiments run SPEC.yml --out results --backend ray --ray-address auto
     python -m sb3_ma2dbt.experiments plot results/fig5_go_together
     python -m sb3_ma2dbt.experiments entropy results/fig8_baselines_toys
@@ -13,6 +14,8 @@ Examples::
 run starts. Killed at any moment and started again with the same command, it skips the finished runs
 (those with ``result.json``), removes what the killed ones left, and completes the grid. Exit status 1
 when a run failed (see ``DIR/<name>/failures.log``; running again retries it) or an extra is missing.
+``--algos`` runs only some algorithms' runs (e.g. the cheap ones first); the same command without it later
+finds them finished and runs the rest.
 """
 
 from __future__ import annotations
@@ -40,6 +43,9 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--workers", type=int, default=None, help="parallel runs (local default 1; ray: cap on tasks in flight)")
     run.add_argument("--ray-address", default=None, help="Ray cluster address (default: start a local Ray)")
     run.add_argument("--scale", type=float, default=1.0, help="multiplies every budget (default 1.0: the spec's)")
+    run.add_argument(
+        "--algos", nargs="+", default=None, metavar="LABEL", help="run only these algorithms' runs (labels; default: all)"
+    )
     run.add_argument("--dry-run", action="store_true", help="check the spec and list the runs, run nothing")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
     plot = commands.add_parser("plot", help="plot a grid's learning curves and aggregates", description="Plot a grid.")
@@ -58,6 +64,7 @@ def _parser() -> argparse.ArgumentParser:
 def _run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from sb3_ma2dbt.experiments.backends import select_algos
     from sb3_ma2dbt.experiments.runner import RESULT, make_tasks
     from sb3_ma2dbt.experiments.spec import load_spec
 
@@ -65,7 +72,7 @@ def _run(args: argparse.Namespace) -> int:
     if args.dry_run:
         if not args.scale > 0:
             raise SpecError(f"--scale must be > 0, got {args.scale}")
-        tasks = make_tasks(spec, args.scale)
+        tasks = select_algos(make_tasks(spec, args.scale), args.algos)
         root = Path(args.out) / spec.name
         for task in tasks:
             state = "done" if (root / task.relpath / RESULT).is_file() else "todo"
@@ -74,7 +81,9 @@ def _run(args: argparse.Namespace) -> int:
         return 0
     from sb3_ma2dbt.experiments.backends import run_grid
 
-    report = run_grid(spec, args.out, args.backend, args.workers, args.scale, args.ray_address, not args.no_progress)
+    report = run_grid(
+        spec, args.out, args.backend, args.workers, args.scale, args.ray_address, not args.no_progress, args.algos
+    )
     print(
         f"{report.root}: {report.total} runs, {report.skipped} finished before, {len(report.finished)} now, "
         f"{len(report.failed)} failed"

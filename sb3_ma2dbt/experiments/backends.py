@@ -182,6 +182,23 @@ def _check_finished(root: Path, tasks: Sequence[RunTask]) -> None:
             )
 
 
+def select_algos(tasks: list[RunTask], algos: Sequence[str] | None) -> list[RunTask]:
+    """The tasks of the algorithms labelled ``algos`` (all of them for None), refusing a label the grid lacks.
+
+    :param tasks: a spec's tasks (:func:`~sb3_ma2dbt.experiments.runner.make_tasks`)
+    :param algos: algorithm labels, or None
+    :return: the selected tasks, in spec order
+    :raises SpecError: for an unknown label, naming the spec's labels
+    """
+    if algos is None:
+        return tasks
+    labels = list(dict.fromkeys(task.algo_label for task in tasks))
+    unknown = [label for label in algos if label not in labels]
+    if unknown:
+        raise SpecError(f"--algos names {', '.join(map(repr, unknown))}, not among the spec's algorithms: {', '.join(labels)}")
+    return [task for task in tasks if task.algo_label in algos]
+
+
 def run_grid(
     spec: ExperimentSpec,
     out: str | Path,
@@ -190,6 +207,7 @@ def run_grid(
     scale: float = 1.0,
     ray_address: str | None = None,
     progress: bool = True,
+    algos: Sequence[str] | None = None,
 ) -> GridReport:
     """Run every unfinished run of a checked spec under ``out/<name>/``.
 
@@ -200,7 +218,10 @@ def run_grid(
     :param scale: multiplies every budget
     :param ray_address: the Ray cluster (None: start a local Ray)
     :param progress: show a progress bar over the runs
-    :return: the report
+    :param algos: run only the runs of these algorithm labels (the spec's ``label``, or its ``algo`` without one);
+        None: all. The others stay unfinished for a later call, which finds these done
+    :return: the report (``total`` counts the selected runs)
+    :raises SpecError: for a label that is not among the spec's algorithms
     """
     if backend not in BACKENDS:
         raise SpecError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
@@ -211,7 +232,7 @@ def run_grid(
     if backend == "ray":
         _import_ray()  # before anything runs: one line naming the extra
     root = Path(out) / spec.name
-    tasks = make_tasks(spec, scale)
+    tasks = select_algos(make_tasks(spec, scale), algos)
     report = GridReport(root, len(tasks))
     with grid_lock(root):
         clean_stale(root)
