@@ -141,3 +141,14 @@ def test_the_mean_curve_and_the_agreement_of_held_out_and_validation(tmp_path, c
     d_held, d_val = np.array([0.7, 0.1, -0.5]), np.array([-0.2, 0.0, 0.2])  # r = -1 (exactly opposite, scaled)
     assert f"mean |change| {np.abs(d_held).mean():.3f} held-out, {np.abs(d_val).mean():.3f} validation" in out
     assert "Pearson's r of the held-out and validation changes -1.00." in out
+
+
+def test_a_page_measured_before_a_fix_says_so(tmp_path):
+    base = {"n_steps": 128, "clip_over": "team"}
+    for name in ("escort_learning_recon_300k_clip_team", "escort_learning_recon_300k_clip_team_fixed"):
+        _page(tmp_path, name, [_run(0, [(0.1, None), (0.4, None)], base)])
+    out = tmp_path / "summary.md"
+    escort_summary.main(["--pages", str(tmp_path / "escort_learning*.json"), "--out", str(out)])
+    rows = {line.split("]")[0][3:]: line for line in out.read_text().splitlines() if line.startswith("| [")}
+    assert "*before the grouped-surrogate fix (policy term 36x)*" in rows["escort_learning_recon_300k_clip_team.md"]
+    assert "before the" not in rows["escort_learning_recon_300k_clip_team_fixed.md"]

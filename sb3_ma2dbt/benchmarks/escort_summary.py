@@ -81,6 +81,13 @@ def page_row(path: pathlib.Path, level: str) -> dict[str, Any] | None:
     }
 
 
+#: Pages whose runs ran code since corrected in a way that changes their settings' meaning: the row says so.
+MEASURED_BEFORE = {
+    "escort_learning_recon_300k_clip_team.md": "before the grouped-surrogate fix (policy term 36x)",
+    "escort_learning_recon_300k_clip_agent.md": "before the grouped-surrogate fix (policy term 6x)",
+}
+
+
 def _setting(row: dict[str, Any], key: str, defaults: dict[str, Any]) -> Any:
     """The value a page's runs used for ``key``: set on the page, else MA2DBT's default."""
     return row["hyperparams"].get(key, defaults.get(key, "<default>"))
@@ -143,6 +150,8 @@ def render(rows: list[dict[str, Any]], level: str, command: str) -> str:
         differs += ["env " + _setting_text(k, v) for k, v in sorted(row["env_kwargs"].items()) if k != "max_cycles"]
         if row["curriculum"]:
             differs.append("curriculum `" + " ".join(_stage_text(stage) for stage in row["curriculum"]) + "`")
+        if row["page"] in MEASURED_BEFORE:
+            differs.append(f"*{MEASURED_BEFORE[row['page']]}*")
         budgets = "/".join(f"{b:,}" for b in row["budgets"])
         best = _cell(row["best"]) if row["best"] else "–"
         lines.append(
