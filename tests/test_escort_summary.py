@@ -152,3 +152,52 @@ def test_a_page_measured_before_a_fix_says_so(tmp_path):
     rows = {line.split("]")[0][3:]: line for line in out.read_text().splitlines() if line.startswith("| [")}
     assert "*before the grouped-surrogate fix (policy term 36x)*" in rows["escort_learning_recon_300k_clip_team.md"]
     assert "before the" not in rows["escort_learning_recon_300k_clip_team_fixed.md"]
+
+
+def _grid_cell(folder, curves: dict[int, list[float]], finals: dict[int, float], **result_changes) -> None:
+    """An experiments-grid cell by hand: per seed a curve.json (8-episode points) and a result.json (the final)."""
+    for seed, values in curves.items():
+        run = folder / f"seed_{seed}"
+        run.mkdir(parents=True)
+        points = [
+            {"team_steps": 20_000 * i, "episodes": 8, "summary": {"success": {"mean": v, "std": 0.0}}}
+            for i, v in enumerate(values)
+        ]
+        (run / "curve.json").write_text(json.dumps({"points": points}))
+        result = {
+            "seed": seed,
+            "env_id": "EscortEnv-v0",
+            "env_kwargs": {"level": "recon", "max_cycles": 1000},
+            "deterministic": False,
+            "summary": {"success": {"mean": finals[seed], "std": 0.1}},
+            **result_changes,
+        }
+        (run / "result.json").write_text(json.dumps(result))
+
+
+def test_compare_takes_a_grid_cell_its_curve_and_its_final_evaluation(tmp_path, capsys):
+    # The grid's curve points (after the untrained one) give the curve mean; its result.json (32 episodes), not the
+    # curve's last 8-episode point, gives the final value.
+    _grid_cell(tmp_path / "mappo" / "recon", {0: [0.0, 0.5, 1.0], 1: [0.0, 0.25, 0.75]}, {0: 0.875, 1: 0.9375})
+    page_curves = {0: [0.0, 0.2], 1: [0.0, 0.4]}
+    _page(tmp_path, "a", [_run(seed, [(v, None) for v in values], {}) for seed, values in page_curves.items()])
+    escort_summary.main(["--compare", str(tmp_path / "mappo" / "recon"), str(tmp_path / "a.json")])
+    out = capsys.readouterr().out
+    assert "recon: 2 seeds, mean success over the curve 0.625 (per seed 0: 0.750, 1: 0.500)" in out
+    assert "mean |change| between points 0.438" in out  # seed 0 (0.5 + 0.5) / 2, seed 1 (0.25 + 0.5) / 2: 1.75 / 4
+    assert "final success 0.906 (per seed 0: 0.875, 1: 0.938)" in out
+    assert "final A - B: +0.606" in out  # 0.90625 - 0.3
+
+
+def test_a_grid_cell_of_another_level_or_deterministic_evaluation_is_refused(tmp_path):
+    _grid_cell(tmp_path / "jam", {0: [0.0, 0.5]}, {0: 0.5}, env_kwargs={"level": "jam3"})
+    with pytest.raises(SystemExit, match="level 'jam3', not the escort's 'recon'"):
+        escort_summary.final_values(tmp_path / "jam", "recon")
+    _grid_cell(tmp_path / "det", {0: [0.0, 0.5]}, {0: 0.5}, deterministic=True)
+    with pytest.raises(SystemExit, match="evaluated the deterministic policy"):
+        escort_summary.curve_stats(tmp_path / "det", "recon")
+    (tmp_path / "running" / "seed_0").mkdir(parents=True)  # a grid cell whose first run has not finished
+    with pytest.raises(SystemExit, match="holds no finished grid run"):
+        escort_summary.curve_stats(tmp_path / "running", "recon")
+    with pytest.raises(SystemExit, match="no such page"):
+        escort_summary.curve_stats(tmp_path / "nothing_here", "recon")

@@ -15,7 +15,11 @@ beside them. Nothing is trained; the table is as good as the pages it reads, and
 ``--compare A.json B.json`` prints instead, for two pages, each seed's mean goal metric over its evaluation points
 after the first (the area under its held-out curve, divided by the points) and its steadiness (the mean absolute
 change between consecutive points), and the difference of the two pages' mean areas with Welch's 95% interval;
-then the same difference for the final policies (each seed's last evaluation point).
+then the same difference for the final policies (each seed's last evaluation point). Either side may instead be
+a grid cell of ``python -m sb3_ma2dbt.experiments run`` (``OUT/<name>/<algo>/<env>``, its ``seed_*/`` folders): its
+curve is ``curve.json`` (the spec's ``curve_episodes`` per point) and its final value ``result.json``'s evaluation
+(``eval_episodes``), so another algorithm trained by a grid compares with a page's MA2DBT runs on the same
+held-out seeds, provided both evaluated the sampled policy.
 """
 
 from __future__ import annotations
@@ -165,43 +169,78 @@ def render(rows: list[dict[str, Any]], level: str, command: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+def grid_runs(folder: pathlib.Path, level: str) -> list[dict[str, Any]]:
+    """A grid cell's runs in a page's form: per seed, its held-out curve of the goal metric and its final value.
+
+    :param folder: ``OUT/<name>/<algo>/<env>`` of an experiment grid
+    :param level: the level its env must have been (``env_kwargs["level"]``, ``"full"`` without one)
+    :return: ``{"seed", "curve": [{"team_steps", "sampled": {key: value}}], "final"}`` per finished run
+    :raises SystemExit: when no run is finished there, a run's env is another level, or it evaluated deterministically
+    """
+    key = GOALS[level][0]
+    runs = []
+    for result_path in sorted(folder.glob("seed_*/result.json")):
+        result = json.loads(result_path.read_text())
+        run_level = result["env_kwargs"].get("level", "full")
+        if run_level != level or result.get("env_id") != "EscortEnv-v0":
+            where = f"{result.get('env_id')} level {run_level!r}"
+            raise SystemExit(f"{result_path} is a run on {where}, not the escort's {level!r}")
+        if result["deterministic"]:
+            raise SystemExit(f"{result_path} evaluated the deterministic policy; the pages evaluate the sampled one")
+        points = json.loads((result_path.parent / "curve.json").read_text())["points"]
+        curve = [{"team_steps": p["team_steps"], "sampled": {key: p["summary"][key]["mean"]}} for p in points]
+        runs.append({"seed": result["seed"], "curve": curve, "final": float(result["summary"][key]["mean"])})
+    if not runs:
+        raise SystemExit(f"{folder} holds no finished grid run (seed_*/result.json)")
+    return runs
+
+
+def _level_runs(path: pathlib.Path, level: str) -> list[dict[str, Any]]:
+    """The runs on ``level`` of a page's JSON or of a grid cell folder, each with ``seed``, ``curve`` and ``final``."""
+    if not path.exists():
+        raise SystemExit(f"{path}: no such page (JSON) or grid cell folder")
+    if path.is_dir():
+        return grid_runs(path, level)
+    key = GOALS[level][0]
+    runs = [run for run in json.loads(path.read_text()).get("runs", []) if run.get("level") == level]
+    if not runs:
+        raise SystemExit(f"{path} has no runs on level {level!r}")
+    return [{**run, "final": float(run["curve"][-1]["sampled"][key])} for run in runs]
+
+
 def curve_stats(path: pathlib.Path, level: str) -> dict[int, tuple[float, float]]:
     """Per seed: the mean held-out goal metric over the evaluation points after the untrained one, and the mean
     absolute change between consecutive points.
 
-    :param path: a page's JSON
+    :param path: a page's JSON, or a grid cell folder (:func:`grid_runs`)
     :param level: the level
     :return: seed → (curve mean, mean |change|)
     """
     key = GOALS[level][0]
     stats: dict[int, tuple[float, float]] = {}
-    for run in json.loads(path.read_text()).get("runs", []):
-        if run.get("level") == level:
-            values = np.array([row["sampled"][key] for row in run["curve"]])
-            stats[run["seed"]] = (float(values[1:].mean()), float(np.abs(np.diff(values)).mean()))
-    if not stats:
-        raise SystemExit(f"{path} has no runs on level {level!r}")
+    for run in _level_runs(path, level):
+        values = np.array([row["sampled"][key] for row in run["curve"]])
+        stats[run["seed"]] = (float(values[1:].mean()), float(np.abs(np.diff(values)).mean()))
     return dict(sorted(stats.items()))
 
 
 def final_values(path: pathlib.Path, level: str) -> dict[int, float]:
-    """Per seed: the held-out goal metric of the final policy (the curve's last evaluation point).
+    """Per seed: the held-out goal metric of the final policy (a page's last evaluation point; a grid run's
+    ``result.json``).
 
-    :param path: a page's JSON
+    :param path: a page's JSON, or a grid cell folder (:func:`grid_runs`)
     :param level: the level
     :return: seed → final value
     """
-    key = GOALS[level][0]
-    runs = json.loads(path.read_text()).get("runs", [])
-    return dict(sorted((run["seed"], float(run["curve"][-1]["sampled"][key])) for run in runs if run.get("level") == level))
+    return dict(sorted((run["seed"], run["final"]) for run in _level_runs(path, level)))
 
 
 def compare(first: pathlib.Path, second: pathlib.Path, level: str) -> str:
     """Two pages' curves side by side: per-seed curve means and steadiness, and the difference of the mean curve
     means with Welch's 95% interval.
 
-    :param first: page A's JSON
-    :param second: page B's JSON
+    :param first: page A's JSON (or a grid cell folder)
+    :param second: page B's JSON (or a grid cell folder)
     :param level: the level
     :return: the text printed
     """
@@ -218,7 +257,8 @@ def compare(first: pathlib.Path, second: pathlib.Path, level: str) -> str:
         seeds = ", ".join(f"{seed}: {a:.3f}" for seed, (a, _) in per_seed.items())
         steady = np.mean([d for _, d in per_seed.values()])
         lines.append(
-            f"{path.name}: {len(area)} seeds, mean {METRICS[key]} over the curve {area.mean():.3f} (per seed {seeds}); "
+            f"{path.name if path.is_file() else path}: {len(area)} seeds, "
+            f"mean {METRICS[key]} over the curve {area.mean():.3f} (per seed {seeds}); "
             f"mean |change| between points {steady:.3f}; final {METRICS[key]} {finals[-1].mean():.3f} "
             f"(per seed {', '.join(f'{seed}: {v:.3f}' for seed, v in final.items())})"
         )
@@ -291,7 +331,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--level", choices=LEVELS, default="recon", help="the level to summarise")
     parser.add_argument("--pages", default=DEFAULT_PAGES, help="glob of the escort-learning JSON files to read")
     parser.add_argument("--out", default=None, help="the page (default: docs/results/escort_learning_summary_<level>.md)")
-    parser.add_argument("--compare", nargs=2, metavar=("A", "B"), help="print two pages' curve statistics instead")
+    parser.add_argument("--compare", nargs=2, metavar=("A", "B"), help="print two pages' (or grid cells') curve statistics")
     parser.add_argument("--curve", metavar="PAGE", help="print one page's curve averaged over its seeds instead")
     args = parser.parse_args(argv)
     if args.curve:
