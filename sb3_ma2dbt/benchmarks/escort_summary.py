@@ -274,18 +274,17 @@ def mean_curve(path: pathlib.Path, level: str) -> str:
     agree across seeds at each point: whether one seed's swings between evaluation points are the policy's (both
     sets of layouts see them: a high correlation) or the evaluation's noise (a low one).
 
-    :param path: a page's JSON
+    :param path: a page's JSON, or a grid cell folder (:func:`grid_runs`; it has no validation layouts)
     :param level: the level
     :return: a markdown table (team-steps, the two means, Pearson's r across seeds) and a line on its peak
     """
     key = GOALS[level][0]
-    runs = [run for run in json.loads(path.read_text()).get("runs", []) if run.get("level") == level]
-    if not runs:
-        raise SystemExit(f"{path} has no runs on level {level!r}")
+    runs = _level_runs(path, level)
     n_points = min(len(run["curve"]) for run in runs)
     name = METRICS[key]
     lines = [
-        f"{path.name}: {len(runs)} seeds, {name} of the sampled policy per evaluation point, mean over the seeds",
+        f"{path.name if path.is_file() else path}: {len(runs)} seeds, "
+        f"{name} of the sampled policy per evaluation point, mean over the seeds",
         "",
         f"| team-steps | held-out {name} | validation {name} | r across seeds |",
         "|---:|---:|---:|---:|",
