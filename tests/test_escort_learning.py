@@ -518,3 +518,29 @@ def test_the_goal_sentence_tells_a_shorter_run_from_a_miss():
     assert "**met**" in bench._goal_line("jam6", high, refs, 300_000)  # reached within a shorter budget: met
     wide = {"completion": [0.2, 0.9, 0.5]}
     assert "not decided: the interval" in bench._goal_line("jam6", wide, refs, 300_000)
+
+
+def test_runs_trained_elsewhere_join_a_page_through_its_json(tmp_path, capsys):
+    """Seeds trained on two machines (two runs folders) render as one page; mismatched settings are refused."""
+    settings = [*TINY, "--budget", "128", "--workers", "1", "--hyperparams", "n_steps:64", "batch_size:64"]
+    settings += ["policy_kwargs:dict(d_model=16)"]
+    bench.main([*settings, "--seeds", "0", "--runs", str(tmp_path / "a"), "--out", str(tmp_path / "a.md")])
+    first = json.loads((tmp_path / "a.json").read_text())["runs"][0]
+    assert first["trained_on"].endswith(f"cores, {bench.datetime.date.today()}")
+    argv = [*settings, "--seeds", "0", "1", "--runs", str(tmp_path / "b"), "--out", str(tmp_path / "b.md")]
+    bench.main([*argv, "--records-from", str(tmp_path / "a.json")])
+    assert not (tmp_path / "b" / "recon" / "seed_0.zip").exists()  # imported, not trained again
+    assert (tmp_path / "b" / "recon" / "seed_1.zip").is_file()
+    runs = {r["seed"]: r for r in json.loads((tmp_path / "b.json").read_text())["runs"]}
+    assert runs[0]["curve"] == first["curve"] and runs[0]["imported_from"] == str(tmp_path / "a.json")
+    assert runs[0]["path"] == str(tmp_path / "b" / "recon" / "seed_0.json") and "imported_from" not in runs[1]
+    page = (tmp_path / "b.md").read_text()
+    assert "Training seeds [0, 1]" in page and f"seed 0 from {tmp_path / 'a.json'} (trained on " in page
+    command = page.split("(this page: `", 1)[1].split("`).", 1)[0]
+    assert shlex.split(command) == ["python", "-m", "sb3_ma2dbt.benchmarks.escort_learning", *argv]
+    # the folder's own record wins over a page's; another budget is one error naming it
+    bench.main([*argv, "--render-only", "--records-from", str(tmp_path / "b.json")])
+    with pytest.raises(SystemExit):
+        bench.main([*argv, "--budget", "256", "--runs", str(tmp_path / "c"), "--records-from", str(tmp_path / "a.json")])
+    assert "run (recon, seed 0) has other settings (budget: 128 there, 256 here)" in capsys.readouterr().err
+    assert not (tmp_path / "c").exists()

@@ -16,7 +16,9 @@ when it finishes, so an interrupted benchmark resumes where it stopped. SB3's tr
 update (``train/approx_kl``, ``train/approx_kl_joint``, ``train/clip_fraction``, ``train/entropy_loss``, ...) go
 to ``<runs>/<level>/seed_<s>_train/progress.csv``. The page (``docs/results/escort_learning.md``), its PNG per
 level and the raw curves (``docs/results/escort_learning.json``) are rendered from those files
-(``--render-only`` re-renders them).
+(``--render-only`` re-renders them). Seeds trained on other machines or in other sessions join a page with
+``--records-from PAGE.json ...``: the earlier pages' records of this command's runs (their settings checked
+against it) are written into the runs folder and count as finished, and the page names where each came from.
 
 With ``--validation-episodes V``, every evaluation point also plays V episodes on *validation* seeds
 ``3_000_000 + j`` (disjoint from the training and the evaluation seeds), and the run keeps the point whose sampled
@@ -274,6 +276,7 @@ def train_run(task: dict[str, Any]) -> dict[str, Any]:
         point()
     _save_whole(model, run_path.with_suffix(".zip"))  # the final policy, before the JSON that marks the run done
     record = {**task, "curve": curve, "train_s": time.perf_counter() - start, "train_log": str(train_log / "progress.csv")}
+    record["trained_on"] = _machine_text()
     if validation:
         chosen = best_point(curve, level)
         record["best"] = {"point": chosen, "team_steps": curve[chosen]["team_steps"], "zip": str(_best_path(run_path))}
@@ -405,8 +408,17 @@ def same_settings(record: dict[str, Any], task: dict[str, Any]) -> bool:
     :param task: the task
     :return: True when every setting, the warm start included, agrees
     """
-    keys = (set(task) | {"warm_start"}) - {"path"}
-    return all(record.get(key) == task.get(key) for key in keys)
+    return not settings_differ(record, task)
+
+
+def settings_differ(record: dict[str, Any], task: dict[str, Any]) -> list[str]:
+    """The settings (the warm start included, the path aside) in which a stored run differs from a task.
+
+    :param record: the stored run
+    :param task: the task
+    :return: their names, sorted (empty: the same settings)
+    """
+    return sorted(key for key in (set(task) | {"warm_start"}) - {"path"} if record.get(key) != task.get(key))
 
 
 def clone_scripted(
@@ -705,6 +717,34 @@ def _cpu_model() -> str:
     return platform.processor() or platform.machine()
 
 
+def _machine_text() -> str:
+    """Where and when this process runs, as a run's record keeps it (``trained_on``).
+
+    :return: e.g. ``"Intel(R) Xeon(R) Processor, 2 cores, 2026-12-21"``
+    """
+    return f"{_cpu_model()}, {os.cpu_count()} cores, {datetime.date.today()}"
+
+
+def _imported_text(runs: list[dict[str, Any]]) -> str:
+    """The sentence naming the runs a page imported from earlier pages (``--records-from``), or ``""``.
+
+    :param runs: the level's records
+    :return: which seeds came from which page, and where they were trained where the record says so
+    """
+    imported = [r for r in runs if r.get("imported_from")]
+    if not imported:
+        return ""
+    parts = [
+        f"seed {r['seed']} from {r['imported_from']} (trained on {r.get('trained_on', 'a machine its record does not name')})"
+        for r in imported
+    ]
+    return (
+        f" Imported records (`--records-from`: trained by an earlier run of this command, on another machine or in "
+        f"another session, with the same settings; their zips and training logs are not in this runs folder): "
+        f"{'; '.join(parts)}."
+    )
+
+
 def render(
     records: list[dict[str, Any]],
     refs: dict[str, dict[str, dict[str, list[float]]]],
@@ -755,7 +795,7 @@ def render(
             f"{first['eval_episodes']} evaluation episodes; env kwargs {first['env_kwargs']}; hyperparameters: "
             f"MA2DBT defaults + `{first['hyperparams']}`{_warm_start_text(runs)}{_curriculum_text(runs)}. "
             f"Training took {np.mean([r['train_s'] for r in runs]) / 60:.0f} min "
-            "per run (wall clock, evaluations included).",
+            f"per run (wall clock, evaluations included).{_imported_text(runs)}",
             "",
             "| policy | team-steps | " + " | ".join(METRICS[key] for key in COLUMNS[level]) + " |",
             "|---|---:|" + "---:|" * len(COLUMNS[level]),
@@ -1049,6 +1089,15 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--out", default=str(DEFAULT_OUT), help="the page (PNGs and the raw JSON beside it)")
     parser.add_argument("--render-only", action="store_true", help="render the page from the finished runs")
     parser.add_argument(
+        "--records-from",
+        nargs="+",
+        default=[],
+        metavar="PAGE_JSON",
+        help="earlier pages' JSON files whose runs of --levels and --seeds count as finished (trained on another "
+        "machine or in another session): each record this runs folder lacks is written into it, when its settings "
+        "are this command's (else one error naming them); the page names the imported runs",
+    )
+    parser.add_argument(
         "--warm-start",
         type=int,
         default=0,
@@ -1089,13 +1138,21 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def page_argv(argv: list[str]) -> list[str]:
-    """The command line a page shows: what made its numbers, without ``--note TEXT`` and ``--render-only``.
+    """The command line a page shows: what made its numbers, less ``--note``, ``--render-only`` and ``--records-from``.
+
+    The page's command trains every run from scratch on a machine without the runs folder: the imported records'
+    pages are named on the page instead.
 
     :param argv: the command's arguments
-    :return: them, less the note and the re-render flag
+    :return: them, less the note, the re-render flag and the imported pages
     """
     shown = [a for i, a in enumerate(argv) if a != "--note" and (i == 0 or argv[i - 1] != "--note")]
-    return [a for a in shown if not a.startswith("--note=") and a != "--render-only"]
+    shown = [a for a in shown if not a.startswith(("--note=", "--records-from=")) and a != "--render-only"]
+    if "--records-from" in shown:  # the flag and its files, up to the next option
+        start = shown.index("--records-from")
+        end = next((i for i in range(start + 1, len(shown)) if shown[i].startswith("--")), len(shown))
+        shown = shown[:start] + shown[end:]
+    return shown
 
 
 def _tasks(
@@ -1108,6 +1165,76 @@ def _tasks(
     :param env_kwargs: the env's arguments
     :param curriculum: the stages (empty: none)
     :return: one task per (level, seed) to train
+    """
+    tasks = []
+    for task in _every_task(args, hyperparams, env_kwargs, curriculum):
+        path = pathlib.Path(task["path"])
+        if path.exists():
+            if same_settings(json.loads(path.read_text()), task):
+                continue
+            print(f"{path}: settings differ from this command; training again")
+        tasks.append(task)
+    return tasks
+
+
+def import_records(pages: list[str], tasks: list[dict[str, Any]], runs: pathlib.Path) -> list[pathlib.Path]:
+    """Write the finished runs that earlier pages recorded into the runs folder, where it has none (``--records-from``).
+
+    A page's JSON holds every run's whole record (settings, curve, chosen point); written as
+    ``<runs>/<level>/seed_<s>.json`` it counts as finished, so that seeds trained on several machines or in several
+    sessions render as one page. A record is imported only when its settings are the command's task for that
+    level and seed; a page that records the run with other settings, or two pages that record it differently, are
+    refused. The runs folder's own record of a run is kept.
+
+    :param pages: the pages' JSON files
+    :param tasks: every (level, seed) task of the command (:func:`_every_task`)
+    :param runs: the runs folder
+    :return: the records written
+    :raises ValueError: naming the page, the run and the settings that differ
+    """
+    wanted = {(t["level"], int(t["seed"])): t for t in tasks}
+    chosen: dict[tuple[str, int], tuple[str, dict[str, Any]]] = {}
+    for page in pages:
+        try:
+            records = json.loads(pathlib.Path(page).read_text())["runs"]
+        except (OSError, ValueError, KeyError, TypeError) as error:
+            raise ValueError(f"--records-from {page}: not an escort_learning page's JSON ({error})") from error
+        for record in records:
+            key = (record.get("level"), int(record.get("seed", -1)))
+            if key not in wanted:
+                continue
+            task = wanted[key]
+            differ = settings_differ(record, task)
+            if differ:
+                shown = ", ".join(f"{k}: {record.get(k)!r} there, {task.get(k)!r} here" for k in differ)
+                raise ValueError(f"--records-from {page}: run ({key[0]}, seed {key[1]}) has other settings ({shown})")
+            if key in chosen and chosen[key][1]["curve"] != record["curve"]:
+                first = chosen[key][0]
+                raise ValueError(f"--records-from: {first} and {page} record run ({key[0]}, seed {key[1]}) differently")
+            chosen.setdefault(key, (page, record))
+    written = []
+    for key, (page, record) in sorted(chosen.items()):
+        path = pathlib.Path(wanted[key]["path"])
+        if path.exists():
+            continue  # this folder's own run
+        record = relocated(record, runs)
+        record["imported_from"] = record.get("imported_from", page)  # the page that first recorded it
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_atomic(path, json.dumps({**record, "path": str(path)}, indent=1))
+        written.append(path)
+    return written
+
+
+def _every_task(
+    args: argparse.Namespace, hyperparams: dict[str, Any], env_kwargs: dict[str, Any], curriculum: list[dict[str, Any]]
+) -> list[dict[str, Any]]:
+    """Every (level, seed) run of the command with its settings, finished or not.
+
+    :param args: the parsed command line
+    :param hyperparams: MA2DBT's arguments
+    :param env_kwargs: the env's arguments
+    :param curriculum: the stages (empty: none)
+    :return: one task per (level, seed)
     """
     tasks = []
     for level in args.levels:
@@ -1132,10 +1259,6 @@ def _tasks(
                 task["warm_start"] = {"episodes": args.warm_start, "epochs": args.warm_start_epochs}
                 if args.dagger_rounds:
                     task["warm_start"].update(dagger_rounds=args.dagger_rounds, dagger_episodes=args.dagger_episodes)
-            if path.exists():
-                if same_settings(json.loads(path.read_text()), task):
-                    continue
-                print(f"{path}: settings differ from this command; training again")
             tasks.append(task)
     return tasks
 
@@ -1199,6 +1322,12 @@ def main(argv: list[str] | None = None) -> None:
                 except (FileNotFoundError, ValueError) as error:
                     parser.error(str(error))
         return
+    if args.records_from:
+        try:
+            for path in import_records(args.records_from, _every_task(args, hyperparams, env_kwargs, curriculum), runs):
+                print(f"imported {path}")
+        except ValueError as error:
+            parser.error(str(error))
     tasks = _tasks(args, hyperparams, env_kwargs, curriculum)
     if tasks and not args.render_only:
         print(f"training {len(tasks)} runs with {args.workers} workers ...", flush=True)
