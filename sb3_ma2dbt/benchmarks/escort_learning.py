@@ -1155,19 +1155,14 @@ def page_argv(argv: list[str]) -> list[str]:
     return shown
 
 
-def _tasks(
-    args: argparse.Namespace, hyperparams: dict[str, Any], env_kwargs: dict[str, Any], curriculum: list[dict[str, Any]]
-) -> list[dict[str, Any]]:
+def _unfinished(every: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """The runs of the command that are not finished with these settings (a finished one with others trains again).
 
-    :param args: the parsed command line
-    :param hyperparams: MA2DBT's arguments
-    :param env_kwargs: the env's arguments
-    :param curriculum: the stages (empty: none)
-    :return: one task per (level, seed) to train
+    :param every: every (level, seed) task of the command (:func:`_every_task`)
+    :return: the tasks to train
     """
     tasks = []
-    for task in _every_task(args, hyperparams, env_kwargs, curriculum):
+    for task in every:
         path = pathlib.Path(task["path"])
         if path.exists():
             if same_settings(json.loads(path.read_text()), task):
@@ -1322,13 +1317,14 @@ def main(argv: list[str] | None = None) -> None:
                 except (FileNotFoundError, ValueError) as error:
                     parser.error(str(error))
         return
+    every = _every_task(args, hyperparams, env_kwargs, curriculum)
     if args.records_from:
         try:
-            for path in import_records(args.records_from, _every_task(args, hyperparams, env_kwargs, curriculum), runs):
+            for path in import_records(args.records_from, every, runs):
                 print(f"imported {path}")
         except ValueError as error:
             parser.error(str(error))
-    tasks = _tasks(args, hyperparams, env_kwargs, curriculum)
+    tasks = _unfinished(every)
     if tasks and not args.render_only:
         print(f"training {len(tasks)} runs with {args.workers} workers ...", flush=True)
         with worker_pool(args.workers) as pool:
