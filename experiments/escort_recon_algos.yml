@@ -6,13 +6,14 @@
 # curve use the sampled policy (the escort pages' convention) on 32 held-out layouts, masks on.
 #   python -m sb3_ma2dbt.experiments run experiments/escort_recon_algos.yml --out results --workers 2
 #   python -m sb3_ma2dbt.experiments plot results/escort_recon_algos
-# Not run yet (written for the next session with the machine to itself).
+# Run so far: MAPPO, 5 seeds (docs/results/escort_recon_algos.md, docs/results/escort_recon_settings_swap.md);
+# MA2DBT's row is the 12 seeds of escort_learning_recon_300k_gradnorm0.5.md; MAT not yet.
 name: escort_recon_algos
 paper: >-
   Paper budget: 2,500,000 team-steps per run for the complexity levels (thesis 6.3.2), episodes of 1000 steps,
   16 envs. This spec's budget: 300,000 team-steps per run (12%; --scale 8.33 gives the thesis'), the recon goal's.
-  Estimated at about 2.5 hours for the 9 runs with --workers 2 here (MA2DBT about 20 min per run, MAPPO about
-  8, MAT about an hour at its 84 team-steps/s of docs/results/train_speed.md, plus the evaluations); --scale
+  Estimated at about 4.5 hours for the 15 runs with --workers 2 here (MA2DBT about 15-20 min per run, MAPPO
+  about 8, MAT about an hour at its 84 team-steps/s of docs/results/train_speed.md, plus the evaluations); --scale
   0.33 gives a 100k-team-step look in under an hour.
 algos:
   - algo: ma2dbt
@@ -31,7 +32,7 @@ algos:
   - mappo
 envs:
   - {id: EscortEnv-v0, label: recon, kwargs: {level: recon, max_cycles: 1000}}
-seeds: [0, 1, 2]
+seeds: [0, 1, 2, 3, 4]
 budget: 300000
 eval_every: 20000
 eval_episodes: 32

@@ -3,7 +3,8 @@
 # (zoo_configs/ma2dbt_escort_recon.yml: 8 envs, 128 steps, lr 1e-3 -> 0, gamma 0.995, entropy 0.003, gradient
 # norm 0.5) and MA2DBT with MAPPO's (zoo_configs/mappo.yml's escort entry: 16 envs, 64 steps, lr 1e-3 constant,
 # gamma 0.99, entropy 0.01, gradient norm 10; MA2DBT's own value normalisation on, as MAPPO's is). Everything
-# else as escort_recon_algos: 300k team-steps, 3 seeds, the sampled policy on 32 held-out layouts.
+# else as escort_recon_algos: 300k team-steps, 5 seeds (MA2DBT's row ran 3 so far), the sampled policy on 32 held-out
+# layouts. The page: docs/results/escort_recon_settings_swap.md.
 #   python -m sb3_ma2dbt.experiments run experiments/diagnostics/escort_recon_settings_swap.yml --out results --workers 2
 #   python -m sb3_ma2dbt.benchmarks.escort_summary --level recon --compare results/escort_recon_settings_swap/mappo_ma2dbt_settings/recon results/escort_recon_algos/mappo/recon
 name: escort_recon_settings_swap
@@ -37,7 +38,7 @@ algos:
       baseline: gae
 envs:
   - {id: EscortEnv-v0, label: recon, kwargs: {level: recon, max_cycles: 1000}}
-seeds: [0, 1, 2]
+seeds: [0, 1, 2, 3, 4]
 budget: 300000
 eval_every: 20000
 eval_episodes: 32
