@@ -187,6 +187,20 @@ def test_compare_takes_a_grid_cell_its_curve_and_its_final_evaluation(tmp_path, 
     assert "mean |change| between points 0.438" in out  # seed 0 (0.5 + 0.5) / 2, seed 1 (0.25 + 0.5) / 2: 1.75 / 4
     assert "final success 0.906 (per seed 0: 0.875, 1: 0.938)" in out
     assert "final A - B: +0.606" in out  # 0.90625 - 0.3
+    assert "note:" not in out  # the page does not record its episodes per point: nothing to compare
+
+
+def test_compare_says_when_the_two_curves_are_on_different_layouts(tmp_path, capsys):
+    # The grid cell's points are on the first 8 held-out layouts; a page evaluates its curve on eval_episodes.
+    _grid_cell(tmp_path / "mappo" / "recon", {0: [0.0, 0.5], 1: [0.0, 0.25]}, {0: 0.875, 1: 0.9375})
+    for name, episodes in (("on32", 32), ("on8", 8)):
+        runs = [{**_run(seed, [(0.0, None), (0.3, None)], {}), "eval_episodes": episodes} for seed in (0, 1)]
+        _page(tmp_path, name, runs)
+    escort_summary.main(["--compare", str(tmp_path / "mappo" / "recon"), str(tmp_path / "on32.json")])
+    out = capsys.readouterr().out
+    assert "note: A's curve points are evaluated on the first 8 held-out layouts, B's on the first 32" in out
+    escort_summary.main(["--compare", str(tmp_path / "mappo" / "recon"), str(tmp_path / "on8.json")])
+    assert "note:" not in capsys.readouterr().out
 
 
 def test_a_grid_cell_of_another_level_or_deterministic_evaluation_is_refused(tmp_path):

@@ -19,7 +19,9 @@ then the same difference for the final policies (each seed's last evaluation poi
 a grid cell of ``python -m sb3_ma2dbt.experiments run`` (``OUT/<name>/<algo>/<env>``, its ``seed_*/`` folders): its
 curve is ``curve.json`` (the spec's ``curve_episodes`` per point) and its final value ``result.json``'s evaluation
 (``eval_episodes``), so another algorithm trained by a grid compares with a page's MA2DBT runs on the same
-held-out seeds, provided both evaluated the sampled policy.
+held-out seeds, provided both evaluated the sampled policy. A grid's curve points use only the first
+``curve_episodes`` of those seeds where a page's use all of its ``eval_episodes``; when the two sides' curves are
+on different numbers of layouts, a note says so (their curve means then differ by the layouts too).
 """
 
 from __future__ import annotations
@@ -189,7 +191,9 @@ def grid_runs(folder: pathlib.Path, level: str) -> list[dict[str, Any]]:
             raise SystemExit(f"{result_path} evaluated the deterministic policy; the pages evaluate the sampled one")
         points = json.loads((result_path.parent / "curve.json").read_text())["points"]
         curve = [{"team_steps": p["team_steps"], "sampled": {key: p["summary"][key]["mean"]}} for p in points]
-        runs.append({"seed": result["seed"], "curve": curve, "final": float(result["summary"][key]["mean"])})
+        episodes = {p["episodes"] for p in points if "episodes" in p}
+        final = float(result["summary"][key]["mean"])
+        runs.append({"seed": result["seed"], "curve": curve, "final": final, "curve_episodes": max(episodes, default=None)})
     if not runs:
         raise SystemExit(f"{folder} holds no finished grid run (seed_*/result.json)")
     return runs
@@ -205,7 +209,22 @@ def _level_runs(path: pathlib.Path, level: str) -> list[dict[str, Any]]:
     runs = [run for run in json.loads(path.read_text()).get("runs", []) if run.get("level") == level]
     if not runs:
         raise SystemExit(f"{path} has no runs on level {level!r}")
-    return [{**run, "final": float(run["curve"][-1]["sampled"][key])} for run in runs]
+    return [
+        {**run, "final": float(run["curve"][-1]["sampled"][key]), "curve_episodes": run.get("eval_episodes")} for run in runs
+    ]
+
+
+def curve_episodes(path: pathlib.Path, level: str) -> set[int | None]:
+    """The numbers of held-out episodes behind each curve point of a page's (or grid cell's) runs on ``level``.
+
+    Every curve evaluates the first N held-out layouts (seeds 1,000,000 + j, j < N), so two curves with another N
+    are not on the same layouts: a grid's ``curve_episodes`` (8) against a page's ``eval_episodes`` (32).
+
+    :param path: a page's JSON, or a grid cell folder (:func:`grid_runs`)
+    :param level: the level
+    :return: the distinct counts (``None`` for a run that does not record it)
+    """
+    return {run["curve_episodes"] for run in _level_runs(path, level)}
 
 
 def curve_stats(path: pathlib.Path, level: str) -> dict[int, tuple[float, float]]:
@@ -261,6 +280,14 @@ def compare(first: pathlib.Path, second: pathlib.Path, level: str) -> str:
             f"mean {METRICS[key]} over the curve {area.mean():.3f} (per seed {seeds}); "
             f"mean |change| between points {steady:.3f}; final {METRICS[key]} {finals[-1].mean():.3f} "
             f"(per seed {', '.join(f'{seed}: {v:.3f}' for seed, v in final.items())})"
+        )
+    episodes = [curve_episodes(path, level) for path in (first, second)]
+    if None not in episodes[0] | episodes[1] and episodes[0] != episodes[1]:
+        counts = [" or ".join(str(n) for n in sorted(e)) for e in episodes]
+        lines.append(
+            f"note: A's curve points are evaluated on the first {counts[0]} held-out layouts, B's on the first "
+            f"{counts[1]}: the curve means are not on the same layouts (the layouts differ in difficulty); "
+            "compare the final values when their evaluations match"
         )
     if min(len(a) for a in areas) >= 2:
         for what, (x, y) in (("A - B", areas), ("final A - B", finals)):
