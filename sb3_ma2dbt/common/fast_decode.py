@@ -412,7 +412,10 @@ def _pack(policy: TeamTransformerPolicy) -> tuple[np.ndarray, np.ndarray]:
     head.update(OBS_LN=p.norm(ln), OBS_W=p.add(lin.weight.t()), OBS_B=p.add(lin.bias), AGENT=p.add(policy.agent_embed))
     head.update(ENC_LNF=p.norm(policy.encoder.ln_f), DEC_LNF=p.norm(policy.decoder.ln_f))
     head.update(VAL_W1=p.add(v1.weight.t()), VAL_B1=p.add(v1.bias), VAL_W2=p.add(v2.weight.t()), VAL_B2=p.add(v2.bias))
-    head.update(OPT_EMB=p.add(policy.option_embed.weight), TOK_POS=p.add(policy.token_pos_embed))
+    option_embed = policy.option_embed.weight
+    if not policy.autoregressive:  # every row the start token's: no input depends on a choice
+        option_embed = option_embed[policy.start_index].expand_as(option_embed)
+    head.update(OPT_EMB=p.add(option_embed), TOK_POS=p.add(policy.token_pos_embed))
     head.update(REP_W=p.add(policy.rep_proj.weight.t()), REP_B=p.add(policy.rep_proj.bias))
     head.update(HEAD_W=p.add(policy.action_head.weight.t()), HEAD_B=p.add(policy.action_head.bias))
     layers: list[list[int]] = []

@@ -13,7 +13,11 @@ sequence of L = n·d single categorical choices (*tokens*), decided one after an
   projection of its own agent's representation; causal self-attention over earlier tokens and
   attention to every agent's representation; one output head per sub-action type;
 * ``split_actions=False`` gives MAT's view instead: one token per agent over the product of its
-  sub-actions (first sub-action most significant).
+  sub-actions (first sub-action most significant);
+* ``autoregressive=False`` (an ablation beyond the paper) feeds every token the start embedding instead of
+  the previous choice, so that no token sees an earlier token's choice: the joint policy factorises,
+  π(a | o) = Π_t π_t(a_t | o), over the same network (MAPPO's independent heads, with MA2DBT's encoder and
+  decoder).
 
 At rollout the decoder runs incrementally with a key/value cache (one token per step); in training one
 teacher-forced pass scores the stored sequence. Invalid options (the env's action masks) are masked
@@ -76,6 +80,10 @@ class TeamTransformerPolicy(TeamPredict, ActorCriticPolicy):
         Sec. III.C: "the encoder in the transformer was used to calculate the state value"). Beyond the paper,
         as MAPPO's separate critic: the value loss then no longer moves the actor's representations. Costs one
         more encoder pass per forward (the agents, not the tokens)
+    :param autoregressive: token t's decoder input is the embedding of token t−1's choice (True, the paper's
+        Sec. III.A); False gives every token the start embedding instead, so that the tokens are independent
+        given the observations (a factorised policy on the same network: the ablation of the decoder's
+        conditioning on earlier choices, beyond the paper)
     """
 
     def __init__(
@@ -98,6 +106,7 @@ class TeamTransformerPolicy(TeamPredict, ActorCriticPolicy):
         value_norm: bool = False,
         fast_decode: bool = True,
         separate_value_encoder: bool = False,
+        autoregressive: bool = True,
     ) -> None:
         if use_sde:
             raise ValueError("gSDE exploration is for continuous actions; MA2DBT's actions are discrete.")
@@ -112,6 +121,7 @@ class TeamTransformerPolicy(TeamPredict, ActorCriticPolicy):
         self.fast_decode = bool(fast_decode)
         self.use_value_norm = bool(value_norm)
         self.separate_value_encoder = bool(separate_value_encoder)
+        self.autoregressive = bool(autoregressive)
         self._fast_decision = FastDecision()
         super().__init__(
             observation_space,
@@ -243,6 +253,7 @@ class TeamTransformerPolicy(TeamPredict, ActorCriticPolicy):
             value_norm=self.use_value_norm,
             fast_decode=self.fast_decode,
             separate_value_encoder=self.separate_value_encoder,
+            autoregressive=self.autoregressive,
         )
         return data
 
@@ -335,8 +346,11 @@ class TeamTransformerPolicy(TeamPredict, ActorCriticPolicy):
         rep, values = self.encode(obs)
         tokens = self.actions_to_tokens(actions)  # (B, L)
         gid = tokens + self.tok_type_offset  # (B, L) option ids
-        start = th.full((batch, 1), self.start_index, dtype=th.long, device=gid.device)
-        prev = th.cat([start, gid[:, :-1]], dim=1)  # shift right: token t sees the option chosen at t-1
+        if self.autoregressive:
+            start = th.full((batch, 1), self.start_index, dtype=th.long, device=gid.device)
+            prev = th.cat([start, gid[:, :-1]], dim=1)  # shift right: token t sees the option chosen at t-1
+        else:  # every token sees the start token: no token depends on an earlier choice
+            prev = th.full_like(gid, self.start_index)
         x = self.option_embed(prev) + self.token_pos_embed + self.rep_proj(rep)[:, self.tok_agent]  # (B, L, d_model)
         h = self.decoder(x, rep, self._token_memory(rep))  # (B, L, d_model)
         log_p, probs = masked_log_softmax(self._token_logits(h), self.token_masks(action_masks, batch))
@@ -426,7 +440,8 @@ class TeamTransformerPolicy(TeamPredict, ActorCriticPolicy):
             choices.append(choice)
             log_probs.append(log_p.gather(1, choice))
             if t + 1 < self.n_tokens:
-                x = F.embedding(choice + lo, emb) + pos_t[t + 1]  # (B, 1, d_model): the next token's input
+                prev = F.embedding(choice + lo, emb) if self.autoregressive else emb[self.start_index].expand(batch, 1, -1)
+                x = prev + pos_t[t + 1]  # (B, 1, d_model): the next token's input
         tokens, log_prob = th.cat(choices, dim=1), th.cat(log_probs, dim=1)  # (B, L)
         return self.tokens_to_actions(tokens), self.denormalize_values(values), log_prob
 
