@@ -103,6 +103,35 @@ def test_compare_gives_curve_means_steadiness_and_welchs_interval(tmp_path, caps
     assert f"final A - B: {diff:+.3f}, Welch 95% interval [{diff - half:.3f}, {diff + half:.3f}]" in out
 
 
+def test_compare_gives_the_validation_choices_when_both_pages_have_them(tmp_path, capsys):
+    from scipy import stats
+
+    # (held-out, validation) per point; the choice is each seed's best validation point, the first of equal ones,
+    # and reports its held-out value: a = [0.4 (seed 0, point 1), 0.9 (seed 1, point 2)], b = [0.2, 0.1, 0.3].
+    pages = {
+        "a": {0: [(0.0, 0.0), (0.4, 0.8), (0.6, 0.5)], 1: [(0.0, 0.1), (0.3, 0.2), (0.9, 0.6)]},
+        "b": {
+            0: [(0.0, 0.0), (0.2, 0.3), (0.5, 0.3)],
+            1: [(0.1, 0.4), (0.1, 0.2), (0.0, 0.1)],
+            2: [(0.0, 0.0), (0.3, 0.9), (0.2, 0.2)],
+        },
+    }
+    for name, curves in pages.items():
+        _page(tmp_path, name, [_run(seed, curve, {}) for seed, curve in curves.items()])
+    _page(tmp_path, "none", [_run(seed, [(0.0, None), (v, None)], {}) for seed, v in ((0, 0.5), (1, 0.3))])
+    escort_summary.main(["--compare", str(tmp_path / "a.json"), str(tmp_path / "b.json")])
+    out = capsys.readouterr().out
+    assert "best on validation 0.650 (per seed 0: 0.400, 1: 0.900)" in out
+    assert "best on validation 0.200 (per seed 0: 0.200, 1: 0.100, 2: 0.300)" in out
+    a, b = [0.4, 0.9], [0.2, 0.1, 0.3]
+    va, vb = np.var(a, ddof=1) / 2, np.var(b, ddof=1) / 3  # Welch-Satterthwaite by hand
+    df = (va + vb) ** 2 / (va**2 / 1 + vb**2 / 2)
+    half = stats.t.ppf(0.975, df) * math.sqrt(va + vb)
+    assert f"best on validation A - B: +0.450, Welch 95% interval [{0.45 - half:.3f}, {0.45 + half:.3f}]" in out
+    escort_summary.main(["--compare", str(tmp_path / "a.json"), str(tmp_path / "none.json")])
+    assert "best on validation A - B" not in capsys.readouterr().out  # one side has no validation: no difference
+
+
 def test_a_curriculum_page_says_its_stages(tmp_path):
     base = {"n_steps": 128}
     plain = [_run(0, [(0.1, None), (0.2, None)], base, level="full")]

@@ -15,7 +15,8 @@ beside them. Nothing is trained; the table is as good as the pages it reads, and
 ``--compare A.json B.json`` prints instead, for two pages, each seed's mean goal metric over its evaluation points
 after the first (the area under its held-out curve, divided by the points) and its steadiness (the mean absolute
 change between consecutive points), and the difference of the two pages' mean areas with Welch's 95% interval;
-then the same difference for the final policies (each seed's last evaluation point). Either side may instead be
+then the same difference for the final policies (each seed's last evaluation point) and, where both sides are
+pages run with validation seeds, for each seed's checkpoint chosen on them. Either side may instead be
 a grid cell of ``python -m sb3_ma2dbt.experiments run`` (``OUT/<name>/<algo>/<env>``, its ``seed_*/`` folders): its
 curve is ``curve.json`` (the spec's ``curve_episodes`` per point) and its final value ``result.json``'s evaluation
 (``eval_episodes``), so another algorithm trained by a grid compares with a page's MA2DBT runs on the same
@@ -193,7 +194,15 @@ def grid_runs(folder: pathlib.Path, level: str) -> list[dict[str, Any]]:
         curve = [{"team_steps": p["team_steps"], "sampled": {key: p["summary"][key]["mean"]}} for p in points]
         episodes = {p["episodes"] for p in points if "episodes" in p}
         final = float(result["summary"][key]["mean"])
-        runs.append({"seed": result["seed"], "curve": curve, "final": final, "curve_episodes": max(episodes, default=None)})
+        runs.append(
+            {
+                "seed": result["seed"],
+                "curve": curve,
+                "final": final,
+                "best": None,
+                "curve_episodes": max(episodes, default=None),
+            }
+        )
     if not runs:
         raise SystemExit(f"{folder} holds no finished grid run (seed_*/result.json)")
     return runs
@@ -210,8 +219,21 @@ def _level_runs(path: pathlib.Path, level: str) -> list[dict[str, Any]]:
     if not runs:
         raise SystemExit(f"{path} has no runs on level {level!r}")
     return [
-        {**run, "final": float(run["curve"][-1]["sampled"][key]), "curve_episodes": run.get("eval_episodes")} for run in runs
+        {
+            **run,
+            "final": float(run["curve"][-1]["sampled"][key]),
+            "best": _best_value(run["curve"], level),
+            "curve_episodes": run.get("eval_episodes"),
+        }
+        for run in runs
     ]
+
+
+def _best_value(curve: list[dict[str, Any]], level: str) -> float | None:
+    """The held-out goal metric at the point chosen on the validation seeds (None: the run has no validation)."""
+    if not all("validation" in row for row in curve):
+        return None
+    return float(curve[best_point(curve, level)]["sampled"][GOALS[level][0]])
 
 
 def curve_episodes(path: pathlib.Path, level: str) -> set[int | None]:
@@ -254,6 +276,20 @@ def final_values(path: pathlib.Path, level: str) -> dict[int, float]:
     return dict(sorted((run["seed"], run["final"]) for run in _level_runs(path, level)))
 
 
+def best_values(path: pathlib.Path, level: str) -> dict[int, float]:
+    """Per seed: the held-out goal metric of the checkpoint chosen on the validation seeds (a page run with
+    ``--validation-episodes``); empty when any run has no validation (grid cells have none).
+
+    :param path: a page's JSON, or a grid cell folder (:func:`grid_runs`)
+    :param level: the level
+    :return: seed → value at the validation choice
+    """
+    runs = _level_runs(path, level)
+    if any(run["best"] is None for run in runs):
+        return {}
+    return dict(sorted((run["seed"], run["best"]) for run in runs))
+
+
 def compare(first: pathlib.Path, second: pathlib.Path, level: str) -> str:
     """Two pages' curves side by side: per-seed curve means and steadiness, and the difference of the mean curve
     means with Welch's 95% interval.
@@ -266,7 +302,7 @@ def compare(first: pathlib.Path, second: pathlib.Path, level: str) -> str:
     from scipy import stats
 
     key = GOALS[level][0]
-    lines, areas, finals = [], [], []
+    lines, areas, finals, bests = [], [], [], []
     for path in (first, second):
         per_seed = curve_stats(path, level)
         area = np.array([a for a, _ in per_seed.values()])
@@ -281,6 +317,13 @@ def compare(first: pathlib.Path, second: pathlib.Path, level: str) -> str:
             f"mean |change| between points {steady:.3f}; final {METRICS[key]} {finals[-1].mean():.3f} "
             f"(per seed {', '.join(f'{seed}: {v:.3f}' for seed, v in final.items())})"
         )
+        best = best_values(path, level)
+        bests.append(np.array(list(best.values())))
+        if best:
+            lines[-1] += (
+                f"; best on validation {bests[-1].mean():.3f} "
+                f"(per seed {', '.join(f'{seed}: {v:.3f}' for seed, v in best.items())})"
+            )
     episodes = [curve_episodes(path, level) for path in (first, second)]
     if None not in episodes[0] | episodes[1] and episodes[0] != episodes[1]:
         counts = [" or ".join(str(n) for n in sorted(e)) for e in episodes]
@@ -290,7 +333,10 @@ def compare(first: pathlib.Path, second: pathlib.Path, level: str) -> str:
             "compare the final values when their evaluations match"
         )
     if min(len(a) for a in areas) >= 2:
-        for what, (x, y) in (("A - B", areas), ("final A - B", finals)):
+        pairs = [("A - B", areas), ("final A - B", finals)]
+        if min(len(b) for b in bests) >= 2:
+            pairs.append(("best on validation A - B", bests))
+        for what, (x, y) in pairs:
             ci = stats.ttest_ind(x, y, equal_var=False).confidence_interval(0.95)
             lines.append(f"{what}: {x.mean() - y.mean():+.3f}, Welch 95% interval [{ci.low:.3f}, {ci.high:.3f}]")
     return "\n".join(lines)
