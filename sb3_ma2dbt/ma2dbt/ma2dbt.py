@@ -369,11 +369,21 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
     def _setup_model(self) -> None:
         self._setup_lr_schedule()
         self.set_random_seed(self.seed)
+        if self.policy_kwargs.get("state_value"):
+            if self.uses_critic:
+                raise ValueError(
+                    f"policy_kwargs state_value=True replaces the encoder's values, which baseline={self.baseline!r} "
+                    "also uses with its Q critic; state_value is for baseline='gae'."
+                )
+            if self.state_dim is None:  # a new model (a loaded one keeps its saved state_dim / state_source)
+                self.state_source, self.state_dim = self._find_state(self.env)
+            self.policy_kwargs = {**self.policy_kwargs, "state_dim": self.state_dim}  # a copy: the caller's stays
         self.policy = self.policy_class(  # type: ignore[assignment]
             self.observation_space, self.action_space, self.lr_schedule, **self.policy_kwargs
         )
         self.policy = self.policy.to(self.device)
         self._setup_critic()
+        self._ask_env_for_state()  # EscortVecEnv builds info["state"] only when asked
         # normalize_advantage="returns": running moments of the value targets (saved with the model).
         self.return_stats = ValueNorm().to(self.device) if self._advantage_scale == "returns" else None
         self.rollout_buffer = TeamRolloutBuffer(
@@ -404,9 +414,26 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         """Whether the baseline needs the Q critic."""
         return get_baseline(self.baseline).needs_critic
 
+    @property
+    def _uses_states(self) -> bool:
+        """Whether the rollouts keep the states: for the Q critic, or for the values of ``state_value``."""
+        return self.uses_critic or self._state_value
+
+    @property
+    def _state_value(self) -> bool:
+        return bool(getattr(getattr(self, "policy", None), "state_value", False))
+
     def _wants_env_state(self) -> bool:
-        """The Q critic reads the env's state (``info["state"]``) unless it fell back to the joint observation."""
-        return self.uses_critic and self.state_source != "obs"
+        """The Q critic (or ``state_value``) reads the env's state (``info["state"]``) unless it fell back to the
+        joint observation."""
+        return self._uses_states and self.state_source != "obs"
+
+    def _values(self, policy: TeamTransformerPolicy, obs: th.Tensor, states: np.ndarray | None) -> th.Tensor:
+        """Per-agent values ``(B, n)`` in return units: the encoder's, or with ``state_value`` the state network's."""
+        if not policy.state_value:
+            return policy.predict_values(obs)  # type: ignore[arg-type]
+        assert states is not None
+        return policy.denormalize_values(policy.state_values(th.as_tensor(states, device=obs.device), obs))
 
     def _setup_critic(self) -> None:
         """Build the Q critic, its target and its optimizer (critic baselines only).
@@ -420,7 +447,6 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
         self.critic_optimizer: th.optim.Optimizer | None = None
         if not self.uses_critic:
             return
-        self._ask_env_for_state()  # EscortVecEnv builds info["state"] only when asked
         if self.state_dim is None:  # a new model (a loaded one keeps its saved state_dim / state_source)
             self.state_source, self.state_dim = self._find_state(self.env)
             if self.state_source == "obs" and self.verbose >= 1:
@@ -495,7 +521,7 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
     def _setup_learn(self, *args: Any, **kwargs: Any) -> Any:
         before = self._last_obs
         result = super()._setup_learn(*args, **kwargs)
-        if self.uses_critic and (self._last_obs is not before or getattr(self, "_last_states", None) is None):
+        if self._uses_states and (self._last_obs is not before or getattr(self, "_last_states", None) is None):
             reset_infos = self._reset_infos(self.env)  # type: ignore[arg-type]
             self._last_states = self._states_from_infos(self._last_obs, reset_infos)  # type: ignore[arg-type]
         return result
@@ -538,6 +564,8 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
                 obs_tensor = obs_as_tensor(self._last_obs, actor.device)  # type: ignore[arg-type]
                 masks_tensor = None if action_masks is None else th.as_tensor(action_masks, device=actor.device)
                 actions, values, log_probs = actor(obs_tensor, action_masks=masks_tensor)
+                if actor.state_value:  # the values come from the states, not from the encoder
+                    values = self._values(actor, obs_tensor, self._last_states)
             actions_np = actions.cpu().numpy()
             new_obs, rewards, dones, infos = env.step(actions_np)
             self.num_timesteps += env.num_envs
@@ -557,8 +585,11 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
                     and infos[idx].get("TimeLimit.truncated", False)
                 ):
                     terminal_obs = actor.obs_to_tensor(infos[idx]["terminal_observation"])[0]
+                    terminal_state = None
+                    if actor.state_value:  # the step's info is the terminal observation's (the reset's comes later)
+                        terminal_state = self._states_from_infos(np.asarray(terminal_obs.cpu())[None], [infos[idx]])
                     with th.no_grad():
-                        terminal_value = actor.predict_values(terminal_obs)[0]  # type: ignore[arg-type]
+                        terminal_value = self._values(actor, terminal_obs, terminal_state)[0]  # type: ignore[arg-type]
                     agent_rewards[idx] += self.gamma * terminal_value.cpu().numpy()
             rollout_buffer.add(
                 self._last_obs,  # type: ignore[arg-type]
@@ -568,16 +599,16 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
                 values,
                 log_probs,
                 action_masks=action_masks,
-                states=self._last_states if self.uses_critic else None,
+                states=self._last_states if self._uses_states else None,
             )
-            if self.uses_critic:
+            if self._uses_states:
                 self._last_states = self._states_from_infos(new_obs, self._current_infos(env, infos, dones))
             self._last_obs = new_obs  # type: ignore[assignment]
             self._last_episode_starts = dones
             action_masks = self._action_masks(env)
 
         with th.no_grad():
-            values = actor.predict_values(obs_as_tensor(new_obs, actor.device))  # type: ignore[arg-type]
+            values = self._values(actor, obs_as_tensor(new_obs, actor.device), getattr(self, "_last_states", None))  # type: ignore[arg-type]
         rollout_buffer.compute_returns_and_advantage(last_values=values, dones=dones)
         if self.uses_critic:
             last_obs = obs_as_tensor(new_obs, self.device)  # type: ignore[arg-type]
@@ -721,6 +752,8 @@ class MA2DBT(TeamAlgorithm, OnPolicyAlgorithm):
             approx_kl_divs, joint_kl_divs = [], []
             for data in self.rollout_buffer.get(self.batch_size):
                 values, log_prob, entropy = self.policy.evaluate_actions(data.observations, data.actions, data.action_masks)
+                if self.policy.state_value:  # standardised, as the value head's
+                    values = self.policy.state_values(data.states, data.observations)
                 advantages = data.advantages  # (B, L), detached: computed from the rollout
                 if advantage_scale == "minibatch" and advantages.numel() > 1:
                     advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)

@@ -84,6 +84,11 @@ class TeamTransformerPolicy(TeamPredict, ActorCriticPolicy):
         Sec. III.A); False gives every token the start embedding instead, so that the tokens are independent
         given the observations (a factorised policy on the same network: the ablation of the decoder's
         conditioning on earlier choices, beyond the paper)
+    :param state_value: the values come from a network of their own on the agent-specific global state
+        ``[s, oⁱ, onehot(i)]`` (MAPPO's centralised critic input; ``s`` is the env's ``state()``, or the flat joint
+        observation where the env has none) instead of the encoder (False, the paper's). Beyond the paper; the
+        algorithm sets ``state_dim`` and feeds the states (:meth:`state_values`); for ``baseline="gae"``
+    :param state_dim: width of ``s`` for ``state_value`` (set by :class:`~sb3_ma2dbt.ma2dbt.ma2dbt.MA2DBT`)
     """
 
     def __init__(
@@ -107,6 +112,8 @@ class TeamTransformerPolicy(TeamPredict, ActorCriticPolicy):
         fast_decode: bool = True,
         separate_value_encoder: bool = False,
         autoregressive: bool = True,
+        state_value: bool = False,
+        state_dim: int = 0,
     ) -> None:
         if use_sde:
             raise ValueError("gSDE exploration is for continuous actions; MA2DBT's actions are discrete.")
@@ -122,6 +129,11 @@ class TeamTransformerPolicy(TeamPredict, ActorCriticPolicy):
         self.use_value_norm = bool(value_norm)
         self.separate_value_encoder = bool(separate_value_encoder)
         self.autoregressive = bool(autoregressive)
+        self.state_value, self.state_dim = bool(state_value), int(state_dim)
+        if self.state_value and self.state_dim < 1:
+            raise ValueError(f"state_value=True needs the width of the state, state_dim >= 1 (got {state_dim}).")
+        if self.state_value and separate_value_encoder:
+            raise ValueError("state_value and separate_value_encoder are two sources of the values; choose one.")
         self._fast_decision = FastDecision()
         super().__init__(
             observation_space,
@@ -212,6 +224,12 @@ class TeamTransformerPolicy(TeamPredict, ActorCriticPolicy):
             self.value_obs_embed = nn.Sequential(nn.LayerNorm(self.obs_dim), nn.Linear(self.obs_dim, d_model), nn.GELU())
             self.value_agent_embed = nn.Parameter(th.zeros(self.n_agents, d_model))
             self.value_encoder = Encoder(cfg)
+        if self.state_value:  # only then: zips saved without it keep loading
+            width = self.state_dim + self.obs_dim + self.n_agents
+            self.state_value_net = nn.Sequential(
+                nn.LayerNorm(width), nn.Linear(width, d_model), nn.ReLU(), nn.Linear(d_model, d_model), nn.ReLU(),
+                nn.Linear(d_model, 1),
+            )  # fmt: skip
         self.option_embed = nn.Embedding(self.n_options + 1, d_model)  # every option of every type, then the start token
         self.token_pos_embed = nn.Parameter(th.zeros(self.n_tokens, d_model))
         self.rep_proj = nn.Linear(d_model, d_model)
@@ -227,6 +245,9 @@ class TeamTransformerPolicy(TeamPredict, ActorCriticPolicy):
             gains = [(self.obs_embed[1], np.sqrt(2)), (self.value_head[0], np.sqrt(2)), (self.rep_proj, 1.0)]
             if self.separate_value_encoder:
                 gains.insert(1, (self.value_obs_embed[1], np.sqrt(2)))  # this order: the RNG draws of the measured runs
+            if self.state_value:
+                net = self.state_value_net
+                gains += [(net[1], np.sqrt(2)), (net[3], np.sqrt(2)), (net[5], 1.0)]
             for module, gain in gains:
                 nn.init.orthogonal_(module.weight, gain=gain)
                 nn.init.zeros_(module.bias)
@@ -254,6 +275,8 @@ class TeamTransformerPolicy(TeamPredict, ActorCriticPolicy):
             fast_decode=self.fast_decode,
             separate_value_encoder=self.separate_value_encoder,
             autoregressive=self.autoregressive,
+            state_value=self.state_value,
+            state_dim=self.state_dim,
         )
         return data
 
@@ -278,6 +301,21 @@ class TeamTransformerPolicy(TeamPredict, ActorCriticPolicy):
         """
         x = self.value_obs_embed(obs.float()) + self.value_agent_embed  # (B, n, d_model)
         return self.value_head(self.value_encoder(x)).squeeze(-1)
+
+    def state_values(self, states: th.Tensor, obs: th.Tensor) -> th.Tensor:
+        """Values ``(B, n)`` of ``state_value`` from the agent-specific global states (standardised with
+        ``value_norm``, as the value head's).
+
+        :param states: ``(B, state_dim)`` the env's states (or flat joint observations)
+        :param obs: ``(B, n, obs_dim)``
+        :return: the state-value network's output for every agent
+        """
+        if not self.state_value:
+            raise RuntimeError("This policy's values come from its encoder (state_value=False); use predict_values(obs).")
+        batch = obs.shape[0]
+        states = states.float().reshape(batch, 1, self.state_dim).expand(-1, self.n_agents, -1)
+        ids = th.eye(self.n_agents, device=obs.device).expand(batch, -1, -1)
+        return self.state_value_net(th.cat([states, obs.float(), ids], dim=-1)).squeeze(-1)
 
     def denormalize_values(self, values: th.Tensor) -> th.Tensor:
         """The value head's output in return units (the identity without value normalisation).
@@ -474,6 +512,11 @@ class TeamTransformerPolicy(TeamPredict, ActorCriticPolicy):
 
     def predict_values(self, obs: PyTorchObs) -> th.Tensor:  # type: ignore[override]
         """Per-agent values ``(B, n)`` in return units."""
+        if self.state_value:
+            raise RuntimeError(
+                "This policy's values read the env's state (state_value=True): "
+                "use denormalize_values(state_values(states, obs))."
+            )
         if self.separate_value_encoder:  # the actor's encoder is not needed for the values
             return self.denormalize_values(self.separate_values(obs))  # type: ignore[arg-type]
         return self.denormalize_values(self.encode(obs)[1])  # type: ignore[arg-type]
