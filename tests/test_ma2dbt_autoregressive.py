@@ -18,6 +18,7 @@ from sb3_ma2dbt import MA2DBT, TeamEnv
 from sb3_ma2dbt.common.fast_decode import load_library
 from sb3_ma2dbt.ma2dbt.policies import TeamTransformerPolicy
 from tests.dummy_envs import DyingEnv
+from tests.test_fast_decode import _check_matches_torch
 
 NVEC = (3, 2, 4)
 SMALL = {"d_model": 16, "transformer_kwargs": {"delight_n_min": 2, "delight_n_max": 4}}
@@ -88,16 +89,7 @@ def test_sampled_pairs_follow_the_product_of_the_marginals(fast):
 @pytest.mark.parametrize("variant", [{}, {"decision_order": "action", "n_blocks": 2}, {"split_actions": False}])
 def test_compiled_path_scores_like_the_torch_path(variant):
     policy = _policy(False, **variant)
-    obs = _obs(policy, 8)
-    th.manual_seed(1)
-    actions, values, log_prob = policy.sample(obs, fast=True)
-    with th.no_grad():
-        values_tf, log_prob_tf, _ = policy.evaluate_actions(obs, actions)
-    th.testing.assert_close(log_prob, log_prob_tf, atol=1e-5, rtol=0)
-    th.testing.assert_close(values, values_tf, atol=1e-5, rtol=0)
-    det_fast = policy.sample(obs, deterministic=True, fast=True)
-    det_torch = policy.sample(obs, deterministic=True, fast=False)
-    assert th.equal(det_fast[0], det_torch[0])
+    _check_matches_torch(policy, _obs(policy, 8))  # sampled log-probs and values, deterministic choices
 
 
 def test_learn_save_load_keeps_the_option(tmp_path):
