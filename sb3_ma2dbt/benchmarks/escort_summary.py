@@ -71,8 +71,8 @@ def page_row(path: pathlib.Path, level: str) -> dict[str, Any] | None:
     if not runs:
         return None
     key = GOALS[level][0]
-    with_validation = all("validation" in row for r in runs for row in r["curve"])
-    best = [r["curve"][best_point(r["curve"], level)]["sampled"][key] for r in runs] if with_validation else None
+    chosen = [_best_value(r["curve"], level) for r in runs]
+    best = None if None in chosen else chosen
     return {
         "page": path.with_suffix(".md").name,
         # Every key a run set, n_envs with them (it is a setting of the run, not of MA2DBT).
