@@ -20,7 +20,7 @@ enum {
     H_D, H_N, H_OBS, H_L, H_MMAX, H_NENC, H_NDEC, H_START,
     H_OBS_LN, H_OBS_W, H_OBS_B, H_AGENT, H_ENC_LNF, H_VAL_W1, H_VAL_B1, H_VAL_W2, H_VAL_B2,
     H_OPT_EMB, H_TOK_POS, H_REP_W, H_REP_B, H_DEC_LNF, H_HEAD_W, H_HEAD_B, H_NOPT,
-    H_TOK_TABLE, H_BLOCK_TABLE, H_MAXW, H_SIZE
+    H_TOK_TABLE, H_BLOCK_TABLE, H_MAXW, H_LOCAL, H_SIZE
 };
 /* fields of a block descriptor */
 enum {
@@ -300,14 +300,19 @@ static void softmax(f32 *s, int n) {
 /* key slots are padded to a multiple of 8 (the matrix product's column tile) */
 static int padded(int count) { return (count + 7) & ~7; }
 
-/* out[0..dv) += sum_j softmax_j(q . k_j) v_j over j < count: two one-row matrix products. Keys transposed, Kt (hs,
- * ldk): column j is key j, ldk >= padded(count), the padding columns finite (their scores are ignored); values V
- * (count, ldv); scores: padded(count) floats */
+/* out[0..dv) += sum_j softmax_j(q . k_j) v_j over first <= j < count: two one-row matrix products. Keys transposed,
+ * Kt (hs, ldk): column j is key j, ldk >= padded(count), the padding columns finite (their scores are ignored);
+ * values V (count, ldv); scores: padded(count) floats */
+static void attend_from(const f32 *q, int hs, const f32 *Kt, int ldk, int first, int count, const f32 *V, int ldv,
+                        int dv, f32 *out, f32 *scores) {
+    gemm(1, q, hs, hs, Kt, ldk, NULL, padded(count), scores, 0);
+    softmax(scores + first, count - first);
+    gemm_acc(1, scores + first, count - first, count - first, V + (size_t)first * ldv, ldv, dv, out, 0);
+}
+
 static void attend(const f32 *q, int hs, const f32 *Kt, int ldk, int count, const f32 *V, int ldv, int dv, f32 *out,
                    f32 *scores) {
-    gemm(1, q, hs, hs, Kt, ldk, NULL, padded(count), scores, 0);
-    softmax(scores, count);
-    gemm_acc(1, scores, count, count, V, ldv, dv, out, 0);
+    attend_from(q, hs, Kt, ldk, 0, count, V, ldv, dv, out, scores);
 }
 
 typedef struct {
@@ -376,8 +381,9 @@ typedef struct {
     f32 *Kt, *VO, *CKt, *CV;
 } Cache;
 
-/* rows x (R, d) += W_o (attention of LN_2(x) to the encoder output) + b_o */
-static void cross_attend(const Net *net, const i32 *bd, const Cache *c, int R, int n, f32 *x) {
+/* rows x (R, d) += W_o (attention of LN_2(x) to the encoder output) + b_o; agent >= 0: to that agent's row only
+ * (attention to one row is its value) */
+static void cross_attend(const Net *net, const i32 *bd, const Cache *c, int R, int n, int agent, f32 *x) {
     const f32 *W = net->W;
     const int nh = bd[B_NH], hs = bd[B_HS], d = net->d, da = nh * hs;
     f32 *xq = net->vec, *q = net->z, *y = net->cur, *o = net->tmp;
@@ -387,20 +393,28 @@ static void cross_attend(const Net *net, const i32 *bd, const Cache *c, int R, i
     for (int r = 0; r < R; r++)
         for (int hh = 0; hh < nh; hh++) {
             const size_t th = (size_t)r * nh + hh;
-            attend(q + (size_t)r * da + hh * hs, hs, c->CKt + th * hs * padded(n), padded(n), n, c->CV + th * n * hs, hs,
-                   hs, y + (size_t)r * da + hh * hs, net->scores);
+            if (agent >= 0)
+                memcpy(y + (size_t)r * da + hh * hs, c->CV + (th * n + agent) * hs, sizeof(f32) * (size_t)hs);
+            else
+                attend(q + (size_t)r * da + hh * hs, hs, c->CKt + th * hs * padded(n), padded(n), n, c->CV + th * n * hs,
+                       hs, hs, y + (size_t)r * da + hh * hs, net->scores);
         }
     gemm(R, y, da, da, W + bd[B_CO_W], d, W + bd[B_CO_B], d, o, d);
     for (size_t i = 0; i < (size_t)R * d; i++) x[i] += o[i];
 }
 
 /* decoder token t for R teams with input options prev (R) into h (R, d); reads cache slots < t of every decoder
- * block and writes slot t; rp: the agent parts of the token inputs (R, n, d) */
+ * block and writes slot t; rp: the agent parts of the token inputs (R, n, d). M[H_LOCAL]: token t attends only to
+ * its agent's tokens (the slots from its agent's first) and to its agent's encoder row */
 static void decode_token(const Net *net, int R, int t, const int *prev, const f32 *rp, Cache *caches, f32 *h) {
     const f32 *W = net->W;
     const i32 *M = net->M;
     const int d = net->d, n = M[H_N], L = M[H_L], n_enc = M[H_NENC], n_dec = M[H_NDEC];
-    const i32 agent = M[M[H_TOK_TABLE] + 3 * t];
+    const i32 *tok = M + M[H_TOK_TABLE];
+    const i32 agent = tok[3 * t];
+    int first = 0;
+    if (M[H_LOCAL])
+        for (first = t; first > 0 && tok[3 * (first - 1)] == agent;) first--;
     const f32 *tp = W + M[H_TOK_POS] + (size_t)t * d;
     for (int r = 0; r < R; r++) {
         const f32 *e = W + M[H_OPT_EMB] + (size_t)prev[r] * d, *ra = rp + ((size_t)r * n + agent) * d;
@@ -420,9 +434,9 @@ static void decode_token(const Net *net, int R, int t, const int *prev, const f3
                 f32 *Kt = c->Kt + th * hs * padded(L), *VO = c->VO + th * L * d;
                 for (int i = 0; i < hs; i++) Kt[(size_t)i * padded(L) + t] = k[i];
                 memcpy(VO + (size_t)t * d, vo, sizeof(f32) * (size_t)d);
-                attend(q, hs, Kt, padded(L), t + 1, VO, d, d, h + (size_t)r * d, net->scores);
+                attend_from(q, hs, Kt, padded(L), first, t + 1, VO, d, d, h + (size_t)r * d, net->scores);
             }
-        cross_attend(net, bd, c, R, n, h);
+        cross_attend(net, bd, c, R, n, M[H_LOCAL] ? agent : -1, h);
         feed_forward(net, bd, R, h);
     }
 }
@@ -441,7 +455,8 @@ static void encode(const Net *net, int R, const f32 *obs, f32 *x, f32 *rep, f32 
         const f32 *a = W + M[H_AGENT] + (size_t)(e % n) * d;
         for (int k = 0; k < d; k++) x[(size_t)e * d + k] += a[k];
     }
-    /* encoder blocks: bidirectional attention over each team's n agents */
+    /* encoder blocks: bidirectional attention over each team's n agents (M[H_LOCAL]: each agent to itself only,
+     * whose attention output is its own value) */
     for (int b = 0; b < n_enc; b++) {
         const i32 *bd = block_desc(net, b);
         const int nh = bd[B_NH], hs = bd[B_HS], stride = 2 * hs + d;
@@ -457,9 +472,13 @@ static void encode(const Net *net, int R, const f32 *obs, f32 *x, f32 *rep, f32 
                     for (int i = 0; i < hs; i++) Kt[(size_t)i * padded(n) + j] = rows[(size_t)j * ld + hs + i];
                     memcpy(VO + (size_t)j * d, rows + (size_t)j * ld + 2 * hs, sizeof(f32) * (size_t)d);
                 }
-                for (int i = 0; i < n; i++)
-                    attend(rows + (size_t)i * ld, hs, Kt, padded(n), n, VO, d, d, x + ((size_t)r * n + i) * d,
-                           net->scores);
+                for (int i = 0; i < n; i++) {
+                    f32 *out = x + ((size_t)r * n + i) * d;
+                    if (M[H_LOCAL])
+                        for (int k = 0; k < d; k++) out[k] += VO[(size_t)i * d + k];
+                    else
+                        attend(rows + (size_t)i * ld, hs, Kt, padded(n), n, VO, d, d, out, net->scores);
+                }
             }
         feed_forward(net, bd, E, x);
     }
@@ -595,7 +614,9 @@ int ma2dbt_decide(const f32 *W, const i32 *M, int B, const f32 *obs, const uint8
                 const size_t bt = (size_t)(b0 + r) * L + t;
                 choose(logits + (size_t)r * m, m, valid ? valid + bt * m_max : NULL, uniform ? uniform + bt : NULL,
                        probs, choices + bt, log_prob + bt);
-                if (t + 1 < L) inputs[(size_t)(t + 1) * Rmax + r] = lo + (int)choices[bt];
+                if (t + 1 < L) /* team_attention=False: an agent's first token starts from the start token */
+                    inputs[(size_t)(t + 1) * Rmax + r] =
+                        M[H_LOCAL] && tok[3 * (t + 1)] != tok[3 * t] ? M[H_START] : lo + (int)choices[bt];
             }
         }
     }

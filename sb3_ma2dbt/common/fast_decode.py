@@ -82,7 +82,7 @@ __all__ = ["FastDecision", "load_library"]
 # field names of the C enums, in order (tests check that they match the C source)
 _HEADER = (
     "D N OBS L MMAX NENC NDEC START OBS_LN OBS_W OBS_B AGENT ENC_LNF VAL_W1 VAL_B1 VAL_W2 VAL_B2 "
-    "OPT_EMB TOK_POS REP_W REP_B DEC_LNF HEAD_W HEAD_B NOPT TOK_TABLE BLOCK_TABLE MAXW"
+    "OPT_EMB TOK_POS REP_W REP_B DEC_LNF HEAD_W HEAD_B NOPT TOK_TABLE BLOCK_TABLE MAXW LOCAL"
 ).split()
 _BLOCK = (
     "TYPE NH HS HID ACT LN1 LN2 LN3 QKV_W QKV_B CQ_W CQ_B CKV_W CKV_B CO_W CO_B FC_W FC_B PR_W PR_B "
@@ -409,6 +409,7 @@ def _pack(policy: TeamTransformerPolicy) -> tuple[np.ndarray, np.ndarray]:
     head = dict.fromkeys(_HEADER, 0)
     head.update(D=d, N=n, OBS=policy.obs_dim, L=n_tokens, MMAX=policy.m_max, START=policy.start_index)
     head.update(NENC=len(policy.encoder.blocks), NDEC=len(policy.decoder.blocks), NOPT=policy.n_options)
+    head["LOCAL"] = int(not policy.team_attention)  # attention within each agent's tokens
     head.update(OBS_LN=p.norm(ln), OBS_W=p.add(lin.weight.t()), OBS_B=p.add(lin.bias), AGENT=p.add(policy.agent_embed))
     head.update(ENC_LNF=p.norm(policy.encoder.ln_f), DEC_LNF=p.norm(policy.decoder.ln_f))
     head.update(VAL_W1=p.add(v1.weight.t()), VAL_B1=p.add(v1.bias), VAL_W2=p.add(v2.weight.t()), VAL_B2=p.add(v2.bias))

@@ -407,7 +407,7 @@ class _MatCrossAttentionCache:
     residual: Tensor  # (B, L_q, d_out): the per-token encoder rows (the residual stream of this sublayer)
 
 
-def _causal_attention(q: Tensor, k: Tensor, v: Tensor) -> Tensor:
+def _causal_attention(q: Tensor, k: Tensor, v: Tensor, mask: Tensor | None = None) -> Tensor:
     """softmax(q kᵀ/√hs + causal mask) v: ``F.scaled_dot_product_attention(q, k, v, is_causal=True)`` in three kernels.
 
     The same attention (equal up to float rounding; ``tests/test_transformer.py`` checks it against SDPA), faster
@@ -417,10 +417,13 @@ def _causal_attention(q: Tensor, k: Tensor, v: Tensor) -> Tensor:
     :param q: (B, nh, T, hs)
     :param k: (B, nh, T, hs)
     :param v: (B, nh, T, hs)
+    :param mask: (T, T) additive mask to use instead of the causal one (0 where a query attends, -inf elsewhere;
+        every row needs one 0)
     :return: (B, nh, T, hs)
     """
     b, nh, t, hs = q.shape
-    mask = q.new_full((t, t), float("-inf")).triu(1)  # 0 on and below the diagonal
+    if mask is None:
+        mask = q.new_full((t, t), float("-inf")).triu(1)  # 0 on and below the diagonal
     scores = torch.baddbmm(mask, q.reshape(b * nh, t, hs), k.reshape(b * nh, t, hs).transpose(1, 2), alpha=hs**-0.5)
     return torch.bmm(scores.softmax(dim=-1), v.reshape(b * nh, t, hs)).view(b, nh, t, hs)  # (B, nh, T, hs)
 
@@ -444,8 +447,10 @@ class SelfAttention(nn.Module):
         self.c_proj = nn.Linear(d_attn, d_out)
         self.resid_dropout = nn.Dropout(dropout)
 
-    def forward(self, x: Tensor) -> Tensor:
+    def forward(self, x: Tensor, mask: Tensor | None = None) -> Tensor:
         """:param x: (B, T, d_in)
+        :param mask: (T, T) additive attention mask (0: attend, -inf: not; every row needs one 0) in place of the
+            causal one (a causal block) or of none (bidirectional); it must itself be causal in a causal block
         :return: (B, T, d_out)
         """
         b, t, _ = x.shape
@@ -453,8 +458,10 @@ class SelfAttention(nn.Module):
         q, k, v = self.c_attn(x).split(self.d_attn, dim=2)
         q, k, v = (u.view(b, t, nh, hs).transpose(1, 2) for u in (q, k, v))  # (B, nh, T, hs)
         dropout = self.dropout if self.training else 0.0
-        if self.causal and dropout == 0.0:
-            y = _causal_attention(q, k, v)
+        if dropout == 0.0 and (self.causal or mask is not None):
+            y = _causal_attention(q, k, v, mask)
+        elif mask is not None:
+            y = F.scaled_dot_product_attention(q, k, v, attn_mask=mask, dropout_p=dropout)
         else:
             y = F.scaled_dot_product_attention(q, k, v, dropout_p=dropout, is_causal=self.causal)
         y = y.transpose(1, 2).reshape(b, t, self.d_attn)  # (B, T, d_attn)
@@ -526,10 +533,11 @@ class CrossAttention(nn.Module):
         self.c_proj = nn.Linear(d_attn, d_out)
         self.resid_dropout = nn.Dropout(dropout)
 
-    def forward(self, x: Tensor, memory: Tensor, causal: bool = False) -> Tensor:
+    def forward(self, x: Tensor, memory: Tensor, causal: bool = False, mask: Tensor | None = None) -> Tensor:
         """:param x: (B, T, d_q)
         :param memory: (B, n, d_kv)
         :param causal: query t attends only to memory rows <= t (MAT's decoder: memory is the action stream, n = T)
+        :param mask: (T, n) additive mask (0: attend, -inf: not; every row needs one 0); not with ``causal``
         :return: (B, T, d_out)
         """
         b, t, _ = x.shape
@@ -537,7 +545,8 @@ class CrossAttention(nn.Module):
         q = self.q_proj(x).view(b, t, nh, hs).transpose(1, 2)  # (B, nh, T, hs)
         k, v = self.kv_proj(memory).split(self.d_attn, dim=2)
         k, v = (u.view(b, -1, nh, hs).transpose(1, 2) for u in (k, v))  # (B, nh, n, hs)
-        y = F.scaled_dot_product_attention(q, k, v, dropout_p=self.dropout if self.training else 0.0, is_causal=causal)
+        dropout = self.dropout if self.training else 0.0
+        y = F.scaled_dot_product_attention(q, k, v, attn_mask=mask, dropout_p=dropout, is_causal=causal)
         y = y.transpose(1, 2).reshape(b, t, self.d_attn)  # (B, T, d_attn)
         return self.resid_dropout(self.c_proj(y))
 
@@ -561,13 +570,16 @@ class CrossAttention(nn.Module):
             values=torch.einsum("bjhs,ohs->bhjo", v, w_o).reshape(b, nh * n, self.d_out) + self.c_proj.bias / nh,
         )
 
-    def step(self, x: Tensor, xq: Tensor, cache: _CrossAttentionCache) -> Tensor:
+    def step(self, x: Tensor, xq: Tensor, cache: _CrossAttentionCache, mask_row: Tensor | None = None) -> Tensor:
         """:param x: (B, 1, d_out) residual stream
         :param xq: (B, 1, d_q) normalised query input
         :param cache: from :meth:`init_step`
+        :param mask_row: (n,) additive mask over the memory rows (a row of :meth:`forward`'s ``mask``), or None
         :return: (B, 1, d_out) x + attention output
         """
         att = torch.baddbmm(cache.scores_bias, xq, cache.scores_weight)  # (B, 1, nh*n)
+        if mask_row is not None:
+            att = att + mask_row.repeat(self.n_head)  # the same row for every head
         if self.n_head == 1:
             att = att.softmax(dim=-1)
         else:
@@ -737,17 +749,26 @@ class Block(nn.Module):
         self.ln_3 = nn.LayerNorm(d)
         self.mlp = ffn
 
-    def forward(self, x: Tensor, memory: Tensor | None = None, token_memory: Tensor | None = None) -> Tensor:
+    def forward(
+        self,
+        x: Tensor,
+        memory: Tensor | None = None,
+        token_memory: Tensor | None = None,
+        mask: Tensor | None = None,
+        cross_mask: Tensor | None = None,
+    ) -> Tensor:
         """:param x: (B, T, d_m)
         :param memory: (B, n, d_m) encoder output (decoder blocks with standard cross-attention)
         :param token_memory: (B, T, d_m) the encoder row of each token's agent (decoder blocks with MAT cross-attention)
+        :param mask: (T, T) additive self-attention mask in place of the block's own (see :class:`SelfAttention`)
+        :param cross_mask: (T, n) additive mask of the standard cross-attention (see :class:`CrossAttention`)
         :return: (B, T, d_m)
         """
         if self.post_norm:
-            x = self.ln_1(x + self.attn(x))
+            x = self.ln_1(x + self.attn(x, mask))
         else:
             h = self.ln_1(x)
-            x = x + self.attn(h if self.dextra is None else self.dextra(h))
+            x = x + self.attn(h if self.dextra is None else self.dextra(h), mask)
         if self.cross_attn is not None:
             if self.mat_cross:
                 if token_memory is None or token_memory.shape != x.shape:
@@ -761,7 +782,10 @@ class Block(nn.Module):
             else:
                 if memory is None:
                     raise ValueError("a decoder block needs the encoder output `memory`")
-                x = self.ln_2(x + self.cross_attn(x, memory)) if self.post_norm else x + self.cross_attn(self.ln_2(x), memory)
+                if self.post_norm:
+                    x = self.ln_2(x + self.cross_attn(x, memory, mask=cross_mask))
+                else:
+                    x = x + self.cross_attn(self.ln_2(x), memory, mask=cross_mask)
         return self.ln_3(x + self.mlp(x)) if self.post_norm else x + self.mlp(self.ln_3(x))
 
     def fold(self) -> _FoldedBlock:
@@ -804,13 +828,14 @@ class Block(nn.Module):
             cross_attn=cross,
         )
 
-    def step(self, x: Tensor, cache: _BlockCache, t: int, mask_row: Tensor) -> Tensor:
+    def step(self, x: Tensor, cache: _BlockCache, t: int, mask_row: Tensor, cross_row: Tensor | None = None) -> Tensor:
         """One token through the block (no dropout).
 
         :param x: (B, 1, d_m) residual stream of token t
         :param cache: from :meth:`init_step`, holding tokens < t
         :param t: position of the token
         :param mask_row: (max_len,) additive causal mask of row t
+        :param cross_row: (n,) additive mask of token t's standard cross-attention, or None
         :return: (B, 1, d_m)
         """
         b, w = x.shape[0], cache.weights
@@ -827,9 +852,9 @@ class Block(nn.Module):
             if post:
                 x = _layer_norm(self.ln_2, x)
         elif post:
-            x = _layer_norm(self.ln_2, self.cross_attn.step(x, x, cache.cross_attn))
+            x = _layer_norm(self.ln_2, self.cross_attn.step(x, x, cache.cross_attn, cross_row))
         else:
-            x = self.cross_attn.step(x, _layer_norm(self.ln_2, x), cache.cross_attn)
+            x = self.cross_attn.step(x, _layer_norm(self.ln_2, x), cache.cross_attn, cross_row)
         if post:
             h = self.mlp.step(x.view(b, -1), w.mlp_fc_weight, w.mlp_proj_weight)  # (B, d_m)
             return _layer_norm(self.ln_3, x + h.unsqueeze(1))
@@ -852,15 +877,17 @@ class Encoder(nn.Module):
         self.blocks = nn.ModuleList(Block(config, i, causal=False, cross=False) for i in range(config.n_blocks))
         self.ln_f = nn.LayerNorm(config.d_model)
 
-    def forward(self, x: Tensor) -> Tensor:
+    def forward(self, x: Tensor, mask: Tensor | None = None) -> Tensor:
         """:param x: (B, n, d_m) agent embeddings
+        :param mask: (n, n) additive attention mask (0: agent i attends to agent j, -inf: not), or None (every agent
+            attends to every agent)
         :return: (B, n, d_m) representations
         """
         post = self.config.norm == "post"
         if post:
             x = self.ln_f(x)
         for block in self.blocks:
-            x = block(x)
+            x = block(x, mask=mask)
         return x if post else self.ln_f(x)
 
 
@@ -880,6 +907,7 @@ class DecoderCache:
     max_len: int  # tokens the buffers hold
     pos: int = 0  # position of the next token to decode
     limit: int | None = None  # tokens that can be decoded (max_len, or fewer rows of token_memory); None: max_len
+    cross_mask: Tensor | None = None  # (max_len, n) additive mask of the cross-attention, or None
 
 
 class Decoder(nn.Module):
@@ -904,20 +932,33 @@ class Decoder(nn.Module):
         """Whether ``forward`` and ``init_cache`` need ``token_memory`` (MAT cross-attention)."""
         return self.config.cross_attention == "mat"
 
-    def forward(self, x: Tensor, memory: Tensor, token_memory: Tensor | None = None) -> Tensor:
+    def forward(
+        self,
+        x: Tensor,
+        memory: Tensor,
+        token_memory: Tensor | None = None,
+        mask: Tensor | None = None,
+        cross_mask: Tensor | None = None,
+    ) -> Tensor:
         """:param x: (B, L, d_m) token inputs (token t's input encodes token t−1's choice)
         :param memory: (B, n, d_m) encoder output
         :param token_memory: (B, L, d_m) the encoder row of each token's agent; needed by MAT cross-attention only
             (its first L rows are used when it is longer than x)
+        :param mask: (L_max, L_max) additive self-attention mask in place of the causal one (it must be causal
+            itself: 0 only on or below the diagonal; its first L rows and columns are used), or None
+        :param cross_mask: (L_max, n) additive mask of the standard cross-attention (first L rows used), or None
         :return: (B, L, d_m); output t depends on inputs <= t only
         """
         post = self.config.norm == "post"
+        t = x.shape[1]
         if token_memory is not None and self.needs_token_memory:
-            token_memory = token_memory[:, : x.shape[1]]
+            token_memory = token_memory[:, :t]
+        mask = None if mask is None else mask[:t, :t]
+        cross_mask = None if cross_mask is None else cross_mask[:t]
         if post:
             x = self.ln_f(x)
         for block in self.blocks:
-            x = block(x, memory, token_memory)
+            x = block(x, memory, token_memory, mask, cross_mask)
         return x if post else self.ln_f(x)
 
     def fold_weights(self) -> DecoderWeights:
@@ -936,6 +977,8 @@ class Decoder(nn.Module):
         max_len: int | None = None,
         weights: DecoderWeights | None = None,
         token_memory: Tensor | None = None,
+        mask: Tensor | None = None,
+        cross_mask: Tensor | None = None,
     ) -> DecoderCache:
         """Prepare incremental decoding of one joint decision: call once, then :meth:`step` per token.
 
@@ -944,11 +987,16 @@ class Decoder(nn.Module):
         :param weights: from :meth:`fold_weights` with the current parameters; folded here when None
         :param token_memory: (B, L, d_m) the encoder row of each token's agent, L >= the tokens to decode (MAT
             cross-attention only; ignored otherwise)
+        :param mask: (>= max_len, >= max_len) causal additive self-attention mask, as :meth:`forward`'s, or None
+        :param cross_mask: (>= max_len, n) additive cross-attention mask, as :meth:`forward`'s, or None
         :return: an empty cache at position 0
         """
         max_len = self.config.max_len if max_len is None else max_len
         weights = self.fold_weights() if weights is None else weights
-        mask = memory.new_full((max_len, max_len), float("-inf")).triu(1)
+        if mask is None:
+            mask = memory.new_full((max_len, max_len), float("-inf")).triu(1)
+        else:
+            mask = mask[:max_len, :max_len]
         if not self.needs_token_memory:
             token_memory = None
         elif token_memory is None:
@@ -957,7 +1005,7 @@ class Decoder(nn.Module):
             block.init_step(memory, max_len, w, token_memory) for block, w in zip(self.blocks, weights.blocks, strict=True)
         ]
         limit = max_len if token_memory is None else min(max_len, token_memory.shape[1])
-        return DecoderCache(blocks, mask, max_len, limit=limit)
+        return DecoderCache(blocks, mask, max_len, limit=limit, cross_mask=cross_mask)
 
     def step(self, x_t: Tensor, cache: DecoderCache) -> Tensor:
         """Decode token t = ``cache.pos``: equal to ``forward(x[:, :t+1], memory)[:, t:t+1]``.
@@ -974,10 +1022,11 @@ class Decoder(nn.Module):
         if cache.limit is not None and t >= cache.limit:
             raise IndexError(f"token_memory has {cache.limit} rows; pass one per token to init_cache")
         mask_row = cache.mask[t]
+        cross_row = None if cache.cross_mask is None else cache.cross_mask[t]
         post = self.config.norm == "post"
         if post:
             x_t = _layer_norm(self.ln_f, x_t)
         for block, block_cache in zip(self.blocks, cache.blocks, strict=True):
-            x_t = block.step(x_t, block_cache, t, mask_row)
+            x_t = block.step(x_t, block_cache, t, mask_row, cross_row)
         cache.pos = t + 1
         return x_t if post else _layer_norm(self.ln_f, x_t)

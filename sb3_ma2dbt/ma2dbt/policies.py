@@ -18,6 +18,10 @@ sequence of L = n·d single categorical choices (*tokens*), decided one after an
   the previous choice, so that no token sees an earlier token's choice: the joint policy factorises,
   π(a | o) = Π_t π_t(a_t | o), over the same network (MAPPO's independent heads, with MA2DBT's encoder and
   decoder).
+* ``team_attention=False`` (an ablation beyond the paper) keeps every agent's tokens to that agent: its encoder row
+  attends to itself only, its tokens attend to its own earlier tokens and to its own encoder row only, and its
+  first token starts from the start token, so that π(a | o) = Πᵢ πⁱ(aⁱ | oⁱ): a decentralised actor, as MAPPO's,
+  autoregressive over each agent's own sub-actions (with ``autoregressive=False`` also factorised within them).
 
 At rollout the decoder runs incrementally with a key/value cache (one token per step); in training one
 teacher-forced pass scores the stored sequence. Invalid options (the env's action masks) are masked
@@ -89,6 +93,13 @@ class TeamTransformerPolicy(TeamPredict, ActorCriticPolicy):
         observation where the env has none) instead of the encoder (False, the paper's). Beyond the paper; the
         algorithm sets ``state_dim`` and feeds the states (:meth:`state_values`); for ``baseline="gae"``
     :param state_dim: width of ``s`` for ``state_value`` (set by :class:`~sb3_ma2dbt.ma2dbt.ma2dbt.MA2DBT`)
+    :param team_attention: the attention layers see the whole team (True, the paper's). False keeps each agent's
+        tokens to that agent (encoder: each agent attends to itself; decoder: to its own earlier tokens and its own
+        encoder row; its first token's input is the start token), so that each agent's composite action depends on
+        its own observation only: the ablation of the attention across agents, beyond the paper. The values then
+        come from each agent's own representation too, unless ``state_value`` or ``separate_value_encoder`` (whose
+        encoder keeps attending to the team) gives them. Needs each agent's tokens in a row (``decision_order=
+        "agent"``, or one token per agent) and the standard cross-attention
     """
 
     def __init__(
@@ -114,6 +125,7 @@ class TeamTransformerPolicy(TeamPredict, ActorCriticPolicy):
         autoregressive: bool = True,
         state_value: bool = False,
         state_dim: int = 0,
+        team_attention: bool = True,
     ) -> None:
         if use_sde:
             raise ValueError("gSDE exploration is for continuous actions; MA2DBT's actions are discrete.")
@@ -130,6 +142,7 @@ class TeamTransformerPolicy(TeamPredict, ActorCriticPolicy):
         self.separate_value_encoder = bool(separate_value_encoder)
         self.autoregressive = bool(autoregressive)
         self.state_value, self.state_dim = bool(state_value), int(state_dim)
+        self.team_attention = bool(team_attention)
         if self.state_value and self.state_dim < 1:
             raise ValueError(f"state_value=True needs the width of the state, state_dim >= 1 (got {state_dim}).")
         if self.state_value and separate_value_encoder:
@@ -198,10 +211,43 @@ class TeamTransformerPolicy(TeamPredict, ActorCriticPolicy):
         }
         for name, value in buffers.items():
             self.register_buffer(name, th.as_tensor(np.asarray(value)), persistent=False)
+        self._agent_masks(tok_agent)
         # (first, last + 1) head rows of each token's sub-action type
         self._tok_slices = [(int(type_offset[j]), int(type_offset[j] + type_sizes[j])) for j in tok_type]
         # one token type filling the head (the product view, or a single sub-action): no gather of head columns
         self._head_is_token_layout = len(type_sizes) == 1
+
+    def _agent_masks(self, tok_agent: np.ndarray) -> None:
+        """The additive attention masks of ``team_attention=False`` (buffers None otherwise).
+
+        ``enc_mask`` (n, n): agent i attends to itself; ``dec_mask`` (L, L): token t to its agent's tokens <= t;
+        ``cross_mask`` (L, n): token t to its agent's encoder row; ``first_of_agent`` (L,): the tokens whose input is
+        the start token.
+
+        :param tok_agent: (L,) the agent of every token, decision order
+        """
+        masks: dict[str, th.Tensor | None] = dict.fromkeys(("enc_mask", "dec_mask", "cross_mask", "first_of_agent"))
+        if not self.team_attention:
+            first = np.r_[True, tok_agent[1:] != tok_agent[:-1]]
+            if first.sum() != self.n_agents:
+                raise ValueError(
+                    "team_attention=False needs each agent's tokens in a row: use decision_order='agent' (the "
+                    f"tokens are now ordered by agent {tok_agent.tolist()})"
+                )
+            n_tokens = len(tok_agent)
+
+            def additive(allowed: np.ndarray) -> th.Tensor:
+                return th.where(th.as_tensor(allowed), 0.0, float("-inf")).float()
+
+            same = tok_agent[:, None] == tok_agent[None, :]
+            masks.update(
+                enc_mask=additive(np.eye(self.n_agents, dtype=bool)),
+                dec_mask=additive(same & np.tri(n_tokens, dtype=bool)),
+                cross_mask=additive(tok_agent[:, None] == np.arange(self.n_agents)[None, :]),
+                first_of_agent=th.as_tensor(first),
+            )
+        for name, value in masks.items():
+            self.register_buffer(name, value, persistent=False)
 
     def _build(self, lr_schedule: Schedule) -> None:
         self._token_tables()
@@ -215,6 +261,10 @@ class TeamTransformerPolicy(TeamPredict, ActorCriticPolicy):
             **self.transformer_kwargs,
         )
         self.transformer_config = cfg
+        if not self.team_attention and cfg.cross_attention != "standard":
+            raise ValueError(
+                f"team_attention=False needs the standard cross-attention, not cross_attention={cfg.cross_attention!r}"
+            )
         d_model = self.d_model
         self.obs_embed = nn.Sequential(nn.LayerNorm(self.obs_dim), nn.Linear(self.obs_dim, d_model), nn.GELU())
         self.agent_embed = nn.Parameter(th.zeros(self.n_agents, d_model))
@@ -277,6 +327,7 @@ class TeamTransformerPolicy(TeamPredict, ActorCriticPolicy):
             autoregressive=self.autoregressive,
             state_value=self.state_value,
             state_dim=self.state_dim,
+            team_attention=self.team_attention,
         )
         return data
 
@@ -288,7 +339,7 @@ class TeamTransformerPolicy(TeamPredict, ActorCriticPolicy):
         :return: representations ``(B, n, d_model)`` and values ``(B, n)``
         """
         x = self.obs_embed(obs.float()) + self.agent_embed  # (B, n, d_model)
-        rep = self.encoder(x)  # (B, n, d_model)
+        rep = self.encoder(x, self.enc_mask)  # (B, n, d_model)
         if self.separate_value_encoder:
             return rep, self.separate_values(obs)
         return rep, self.value_head(rep).squeeze(-1)
@@ -387,10 +438,12 @@ class TeamTransformerPolicy(TeamPredict, ActorCriticPolicy):
         if self.autoregressive:
             start = th.full((batch, 1), self.start_index, dtype=th.long, device=gid.device)
             prev = th.cat([start, gid[:, :-1]], dim=1)  # shift right: token t sees the option chosen at t-1
+            if self.first_of_agent is not None:  # team_attention=False: an agent's first token sees the start token
+                prev = prev.masked_fill(self.first_of_agent, self.start_index)
         else:  # every token sees the start token: no token depends on an earlier choice
             prev = th.full_like(gid, self.start_index)
         x = self.option_embed(prev) + self.token_pos_embed + self.rep_proj(rep)[:, self.tok_agent]  # (B, L, d_model)
-        h = self.decoder(x, rep, self._token_memory(rep))  # (B, L, d_model)
+        h = self.decoder(x, rep, self._token_memory(rep), self.dec_mask, self.cross_mask)  # (B, L, d_model)
         log_p, probs = masked_log_softmax(self._token_logits(h), self.token_masks(action_masks, batch))
         return values, tokens, log_p, probs  # (B, n), (B, L), (B, L, m_max), (B, L, m_max)
 
@@ -454,7 +507,8 @@ class TeamTransformerPolicy(TeamPredict, ActorCriticPolicy):
         rep, values = self.encode(obs)
         pos = self.token_pos_embed + self.rep_proj(rep)[:, self.tok_agent]  # (B, L, d_model), fixed per decision
         token_memory = self._token_memory(rep)
-        cache = self.decoder.init_cache(rep, self.n_tokens, token_memory=token_memory) if use_cache else None
+        masks = {"mask": self.dec_mask, "cross_mask": self.cross_mask}
+        cache = self.decoder.init_cache(rep, self.n_tokens, token_memory=token_memory, **masks) if use_cache else None
         inputs = th.empty(batch, self.n_tokens, self.d_model, device=obs.device)  # the prefix, when re-decoding
         # Everything that does not depend on the choices is prepared once per decision, so that one token
         # costs one decoder step and a handful of small ops (the rollout is the hot loop).
@@ -465,20 +519,24 @@ class TeamTransformerPolicy(TeamPredict, ActorCriticPolicy):
         heads = [(weight[lo:hi], bias[lo:hi], lo) for lo, hi in self._tok_slices]
         emb = self.option_embed.weight
         choices, log_probs = [], []
-        x = emb[self.start_index].expand(batch, 1, -1) + pos_t[0]  # (B, 1, d_model)
+        start = emb[self.start_index].expand(batch, 1, -1)  # (B, 1, d_model)
+        restart = [not self.autoregressive] * self.n_tokens  # the tokens whose input is the start token
+        if self.first_of_agent is not None:
+            restart = [r or f for r, f in zip(restart, self.first_of_agent.tolist())]
+        x = start + pos_t[0]  # (B, 1, d_model)
         for t in range(self.n_tokens):
             if cache is not None:
                 h = self.decoder.step(x, cache)[:, 0]  # (B, d_model)
             else:
                 inputs[:, t : t + 1] = x
-                h = self.decoder(inputs[:, : t + 1], rep, token_memory)[:, t]  # (B, d_model)
+                h = self.decoder(inputs[:, : t + 1], rep, token_memory, **masks)[:, t]  # (B, d_model)
             w, b, lo = heads[t]
             log_p, probs = masked_log_softmax(F.linear(h, w, b), valid_t[t])  # (B, m_t) each
             choice = log_p.argmax(-1, keepdim=True) if deterministic else th.multinomial(probs, 1)  # (B, 1)
             choices.append(choice)
             log_probs.append(log_p.gather(1, choice))
             if t + 1 < self.n_tokens:
-                prev = F.embedding(choice + lo, emb) if self.autoregressive else emb[self.start_index].expand(batch, 1, -1)
+                prev = start if restart[t + 1] else F.embedding(choice + lo, emb)
                 x = prev + pos_t[t + 1]  # (B, 1, d_model): the next token's input
         tokens, log_prob = th.cat(choices, dim=1), th.cat(log_probs, dim=1)  # (B, L)
         return self.tokens_to_actions(tokens), self.denormalize_values(values), log_prob
