@@ -21,7 +21,7 @@ EscortEnv-v0:
   max_grad_norm: 0.5  # MA2DBT's default 10: final 0.48 ± 0.65 at 300k (escort_learning_recon_ent3e-3_300k.md)
   clip_range: 0.2  # 0.1: 0.45, can't tell (..._clip0.1.md, 4 seeds)
   baseline: gae  # counterfactual with a critic warm-up: final 0.08 (..._counterfactual_warmup.md); optimal: 0.00 (..._optimal.md)
-  policy_kwargs: "dict(value_norm=True)"  # separate value encoder: 0.71 ± 0.12 best on validation vs 0.80 (..._value_encoder.md); action-priority order: can't tell (..._action_order.md)
+  policy_kwargs: "dict(value_norm=True)"  # separate value encoder: 0.71 ± 0.12 best on validation vs 0.80 (..._value_encoder.md); action-priority order: can't tell (..._action_order.md); d_model 128: 0.35 (..._d128.md); team_attention=False with state_value: final 0.61 but 0.37 over the curve, not the paper's model (escort_recon_team_attention.md)
   env_kwargs:
     level: recon
     max_cycles: 1000  # the thesis' episode length
