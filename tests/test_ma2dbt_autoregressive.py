@@ -92,19 +92,29 @@ def test_compiled_path_scores_like_the_torch_path(variant):
     _check_matches_torch(policy, _obs(policy, 8))  # sampled log-probs and values, deterministic choices
 
 
-def test_learn_save_load_keeps_the_option(tmp_path):
+def learn_save_load(tmp_path, option: str, value: object) -> TeamTransformerPolicy:
+    """Train a little with ``policy_kwargs={option: value}``, save, load: the loaded policy keeps the option and
+    scores stored actions as the trained one does; a model built without it has the default (not ``value``).
+
+    :return: the loaded policy
+    """
     env = make_vec_env(lambda: TeamEnv(DyingEnv(n_agents=3, horizon=4)), n_envs=2, seed=0)
     model = MA2DBT(
         "MlpPolicy", env, n_steps=8, batch_size=16, n_epochs=1, seed=0, device="cpu",
-        policy_kwargs={"d_model": 16, "autoregressive": False},
+        policy_kwargs={"d_model": 16, option: value},
     )  # fmt: skip
     model.learn(32)
     model.save(tmp_path / "m.zip")
     loaded = MA2DBT.load(tmp_path / "m.zip", device="cpu")
-    assert loaded.policy.autoregressive is False
-    assert MA2DBT("MlpPolicy", env, n_steps=8, device="cpu").policy.autoregressive is True
+    assert getattr(loaded.policy, option) == value
+    assert getattr(MA2DBT("MlpPolicy", env, n_steps=8, device="cpu").policy, option) != value
     obs = th.as_tensor(env.reset()).float()
     actions = loaded.policy.sample(obs, fast=False)[0]
     with th.no_grad():
         expected = model.policy.evaluate_actions(obs, actions)[1]
         th.testing.assert_close(loaded.policy.evaluate_actions(obs, actions)[1], expected)
+    return loaded.policy
+
+
+def test_learn_save_load_keeps_the_option(tmp_path):
+    learn_save_load(tmp_path, "autoregressive", False)

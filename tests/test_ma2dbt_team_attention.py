@@ -11,14 +11,12 @@ import numpy as np
 import pytest
 import torch as th
 from gymnasium import spaces
-from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.utils import FloatSchedule
 
-from sb3_ma2dbt import MA2DBT, TeamEnv
 from sb3_ma2dbt.common.fast_decode import load_library
 from sb3_ma2dbt.ma2dbt.policies import TeamTransformerPolicy
-from tests.dummy_envs import DyingEnv
 from tests.test_fast_decode import _check_matches_torch
+from tests.test_ma2dbt_autoregressive import learn_save_load
 
 NVEC = (3, 2, 4)
 N_AGENTS = 3
@@ -148,18 +146,4 @@ def test_refuses_what_it_cannot_do():
 
 
 def test_learn_save_load_keeps_the_option(tmp_path):
-    env = make_vec_env(lambda: TeamEnv(DyingEnv(n_agents=3, horizon=4)), n_envs=2, seed=0)
-    model = MA2DBT(
-        "MlpPolicy", env, n_steps=8, batch_size=16, n_epochs=1, seed=0, device="cpu",
-        policy_kwargs={"d_model": 16, "team_attention": False},
-    )  # fmt: skip
-    model.learn(32)
-    model.save(tmp_path / "m.zip")
-    loaded = MA2DBT.load(tmp_path / "m.zip", device="cpu")
-    assert loaded.policy.team_attention is False and loaded.policy.enc_mask is not None
-    assert MA2DBT("MlpPolicy", env, n_steps=8, device="cpu").policy.team_attention is True
-    obs = th.as_tensor(env.reset()).float()
-    actions = loaded.policy.sample(obs, fast=False)[0]
-    with th.no_grad():
-        expected = model.policy.evaluate_actions(obs, actions)[1]
-        th.testing.assert_close(loaded.policy.evaluate_actions(obs, actions)[1], expected)
+    assert learn_save_load(tmp_path, "team_attention", False).enc_mask is not None
