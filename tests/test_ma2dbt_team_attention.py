@@ -21,6 +21,8 @@ from tests.test_ma2dbt_autoregressive import learn_save_load
 NVEC = (3, 2, 4)
 N_AGENTS = 3
 SMALL = {"d_model": 16, "transformer_kwargs": {"delight_n_min": 2, "delight_n_max": 4}}
+#: network variants every decision path is checked on
+VARIANTS = [{}, {"n_blocks": 2}, {"block": "vanilla", "n_head": 2}, {"split_actions": False}, {"autoregressive": False}]
 compiled = pytest.mark.skipif(load_library() is None, reason="no C compiler: the compiled path is unavailable")
 
 
@@ -107,10 +109,7 @@ def test_sampled_agents_are_independent(fast):
     assert max(probs[a, :ma].max().item(), probs[b, :mb].max().item()) < 0.99  # both tokens random: a real test
 
 
-@pytest.mark.parametrize(
-    "kwargs",
-    [{}, {"n_blocks": 2}, {"block": "vanilla", "n_head": 2}, {"split_actions": False}, {"autoregressive": False}],
-)
+@pytest.mark.parametrize("kwargs", VARIANTS)
 def test_torch_decoding_scores_like_the_teacher_forced_pass(kwargs):
     policy = _policy(False, **kwargs)
     obs = _obs(8, seed=4)
@@ -124,10 +123,7 @@ def test_torch_decoding_scores_like_the_teacher_forced_pass(kwargs):
 
 
 @compiled
-@pytest.mark.parametrize(
-    "kwargs",
-    [{}, {"n_blocks": 2}, {"block": "vanilla", "n_head": 2}, {"split_actions": False}, {"autoregressive": False}],
-)
+@pytest.mark.parametrize("kwargs", VARIANTS)
 def test_compiled_path_scores_like_the_torch_path(kwargs):
     policy = _policy(False, **kwargs)
     obs = _obs(8, seed=5)
