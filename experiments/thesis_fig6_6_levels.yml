@@ -5,6 +5,9 @@
 #   python -m sb3_ma2dbt.experiments run experiments/thesis_fig6_6_levels.yml --out results --workers 2
 #   python -m sb3_ma2dbt.experiments plot results/thesis_fig6_6_levels
 # Not run yet: its budget becomes meaningful after the throughput and escort-learning issues; rerun then.
+# A 300k-team-step look at three of its levels (MA2DBT and MAPPO, not MAT; the reduced action space on the jamming
+# levels), from other commands: recon MAPPO 0.71 vs MA2DBT 0.49 (docs/results/escort_recon_team_attention.md), jam3
+# 0.05 for both, jam6 MAPPO 0.08 vs MA2DBT 0.06 (docs/results/escort_jam_team_attention.md).
 name: thesis_fig6_6_levels
 paper: >-
   Paper budget: 2,500,000 team-steps per run (thesis 6.3.2), episodes of 1000 steps, 16 envs, batch 256.
