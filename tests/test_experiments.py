@@ -298,6 +298,15 @@ def test_the_papers_specs_check_and_state_the_papers_budget(path: Path) -> None:
     assert make_tasks(spec)
 
 
+@pytest.mark.parametrize("path", sorted((ROOT / "experiments" / "diagnostics").glob("*.yml")), ids=lambda p: p.stem)
+def test_the_diagnostic_specs_check_and_name_their_page(path: Path) -> None:
+    """The diagnostics (not paper figures, fewer seeds allowed) load, expand to runs and say what they are for."""
+    spec = load_spec(path)
+    assert spec.name == path.stem
+    assert make_tasks(spec)
+    assert "docs/results/" in path.read_text() and "paper" in spec.raw
+
+
 # ---------------------------------------------------------------------------------------------- policy entropy
 def test_entropy_of_a_grid_s_policies_against_a_hand_calculation(local_grid: Path, tmp_path: Path, capsys) -> None:
     """The grid's MA2DBT runs get one value per seed (MAPPO's are skipped); a policy whose head gives every option
